@@ -17,6 +17,7 @@ EXIT_USAGE = 2
 EXIT_FAILED = 1
 EXIT_PARTIAL = 3  # the job ran to its end, but some of its parts failed (a study's trials): the results are written
 EXIT_DOUBTFUL = 4  # the job ran to its end and wrote its results, but some are doubtful (host/trial_status.py)
+EXIT_DIVERGED = 5  # `rig replay`: the firmware answered a recording differently (the first difference is printed)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -61,6 +62,8 @@ def _add_device_options(parser: argparse.ArgumentParser, board: str, rig_set_hel
     parser.add_argument("--rig", metavar="virtual", help=f"`virtual`: start an emulated {board} for this command")
     parser.add_argument("--rig-set", metavar="NAME=VALUE", action="append", default=[], dest="rig_sets",
                         help=f"{rig_set_help} (repeatable)")
+    parser.add_argument("--record", type=Path, metavar="FILE", help="virtual only: write every byte of the link, each "
+                        "way, with its emulated cycle (JSON lines; `landfish rig replay FILE` runs it again)")
     parser.add_argument("--json", action="store_true", help="machine-readable output on stdout")
 
 

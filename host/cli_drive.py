@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hil_sim.errors import InputError, LandfishError
+from hil_sim.rig.boards import RIG_BOARDS
 from host.digest import run_digest
 from host.protocol import Telemetry
 
@@ -67,7 +68,7 @@ def cmd_devices(args) -> int:
 def cmd_drive(args) -> int:
     from host.drive_session import open_drive
 
-    with open_drive(args.port, args.rig, args.rig_sets) as session:
+    with open_drive(args.port, args.rig, args.rig_sets, record=args.record) as session:
         client = session.client
         action = args.action
         if action == "status":
@@ -178,28 +179,12 @@ def _drive_monitor(args, session) -> int:
     return 0
 
 
-RIG_BOARDS = ("drive", "logger", "landfish")
-
-
 def build_rig(board: str, rig_sets: list[str]):
     """The emulated rig `rig up --board` names (drive, logger or landfish), its settings from --rig-set NAME=VALUE."""
+    from hil_sim.rig.boards import build_rig as build
     from host.drive_session import parse_rig_sets
 
-    values = parse_rig_sets(rig_sets)
-    if board == "drive":
-        from hil_sim.plant.tail_drive import TailDriveParams
-        from hil_sim.rig.drive_rig import DriveRig
-
-        return DriveRig(TailDriveParams().with_overrides(values))
-    if board == "logger":
-        from hil_sim.rig.logger_rig import LoggerRig, LoggerRigOptions
-
-        return LoggerRig(LoggerRigOptions().with_overrides(values))
-    if board == "landfish":
-        from hil_sim.rig.landfish_rig import LandfishRig, LandfishRigSettings
-
-        return LandfishRig(LandfishRigSettings.from_overrides(values))
-    raise InputError(f"unknown board '{board}' (one of {', '.join(RIG_BOARDS)})")
+    return build(board, parse_rig_sets(rig_sets))
 
 
 def open_rig_ports(board: str, rig) -> dict[str, str]:
@@ -215,12 +200,15 @@ def _interrupt(signum, frame) -> None:
 
 
 def cmd_rig_up(args) -> int:
+    speed = 1.0 if args.realtime else args.speed
+    if speed is not None and not (math.isfinite(speed) and speed > 0):
+        raise InputError(f"--speed must be a positive number of emulated seconds per second, not {speed:g}")
     rig = build_rig(args.board, args.rig_sets)
     previous = signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does: the card is committed
     try:
         ports = open_rig_ports(args.board, rig)
-        rig.start()
-        print(json.dumps({"board": args.board, **ports}), flush=True)
+        rig.start(speed)
+        print(json.dumps({"board": args.board, **ports, "speed": speed}), flush=True)
         if not args.json:
             where = ", ".join(f"{name.removesuffix('_port')} on {port}" for name, port in ports.items())
             print(f"emulated {args.board}: {where}; Ctrl-C stops it", file=sys.stderr)
@@ -235,6 +223,34 @@ def cmd_rig_up(args) -> int:
         if args.board != "drive":
             rig.remove_image()  # a fresh card's temporary image; a card_image=FILE stays
     return 0
+
+
+def cmd_rig_replay(args) -> int:
+    """Replay a recording against the boards' current ELFs: exit 0 when every byte is the same, EXIT_DIVERGED when not."""
+    from tqdm import tqdm
+
+    from host.cli import EXIT_DIVERGED
+    from host.rig_record import replay
+
+    with tqdm(total=100, bar_format="replaying: {percentage:3.0f}%|{bar}| [{elapsed}]", leave=False,
+              disable=True if args.json else None) as bar:
+        def progress(fraction: float) -> None:
+            bar.n = round(100 * fraction)
+            bar.refresh()
+
+        result = replay(args.file, drive_elf=args.drive_elf, logger_elf=args.logger_elf, progress=progress)
+    if args.json:
+        _print_json(result.as_dict())
+    elif result.identical:
+        compared = ", ".join(f"{name} {n} bytes" for name, n in result.board_bytes.items())
+        print(f"identical: the {result.board} rig answered every recorded byte the same ({compared}, "
+              f"{result.as_dict()['emulated_s']:.3f} s emulated)")
+    else:
+        print(f"diverged: {result.divergence.describe()}")
+    changed = [name for name, differs in result.elf_changed.items() if differs]
+    if changed and not args.json:
+        print(f"(the {' and '.join(changed)} firmware differs from the recorded build)", file=sys.stderr)
+    return 0 if result.identical else EXIT_DIVERGED
 
 
 def cmd_flash(args) -> int:
@@ -285,7 +301,7 @@ def register(sub) -> None:
     add_device_options(a)
     p.set_defaults(func=cmd_drive)
 
-    p = sub.add_parser("rig", help="the emulated rig")
+    p = sub.add_parser("rig", help="the emulated rig: up (on pseudo-terminals), replay (a recording)")
     rig_actions = p.add_subparsers(dest="rig_action", required=True, parser_class=_Parser)
     a = rig_actions.add_parser("up", help="start an emulated rig and print its serial ports (JSON) until Ctrl-C")
     a.add_argument("--board", choices=RIG_BOARDS, default="drive",
@@ -293,8 +309,22 @@ def register(sub) -> None:
     a.add_argument("--rig-set", metavar="NAME=VALUE", action="append", default=[], dest="rig_sets",
                    help="setting of the rig, as the board's --rig virtual takes them (repeatable)")
     a.add_argument("--seconds", type=float, help="stop after this many seconds")
+    pace = a.add_mutually_exclusive_group()
+    pace.add_argument("--realtime", action="store_true", help="pace the rig at real time (1 emulated second per "
+                      "second), so a person or a tool sees the boards' true timing")
+    pace.add_argument("--speed", type=float, metavar="X", help="pace the rig at X emulated seconds per second "
+                      "(default: as fast as the machine allows)")
     a.add_argument("--json", action="store_true", help="only the JSON line of ports and board (no note on stderr)")
-    p.set_defaults(func=cmd_rig_up)
+    a.set_defaults(func=cmd_rig_up)
+    a = rig_actions.add_parser("replay", help="run the boards' current firmware against a recording (--record) and "
+                               "report the first byte they answer differently")
+    a.add_argument("file", type=Path, metavar="FILE", help="a recording written by --record")
+    a.add_argument("--drive-elf", type=Path, metavar="PATH", help="the drive firmware to replay (default: this "
+                   "checkout's build)")
+    a.add_argument("--logger-elf", type=Path, metavar="PATH", help="the logger firmware to replay (default: this "
+                   "checkout's build)")
+    a.add_argument("--json", action="store_true", help="the result as JSON (identical, divergence, byte counts)")
+    a.set_defaults(func=cmd_rig_replay)
 
     p = sub.add_parser("flash", help="build and flash a board with PlatformIO")
     p.add_argument("board", choices=["redboard", "mega"])

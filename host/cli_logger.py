@@ -62,7 +62,7 @@ def _entry_text(e) -> str:
 def cmd_logger(args) -> int:
     from host.logger_session import open_logger
 
-    with open_logger(args.port, args.rig, args.rig_sets) as session:
+    with open_logger(args.port, args.rig, args.rig_sets, record=args.record) as session:
         client = session.client
         action = args.action
         identity = client.identity.__dict__
@@ -133,11 +133,22 @@ def _start(args, session) -> int:
         status = payload["status"] = client.status()
         payload["stop"] = client.stop()
         text += f"\nstopped after {args.seconds:g} s: {_pairs(payload['stop'])}"
+        if session.rig is not None:
+            payload["digest"] = _card_log_digest(session.rig, started["file"])
         if status["state"] == "FAULT":
             _emit(args, payload, text, session)
             raise LandfishError(f"the logger faulted during the trial: {status['fault']} (what it wrote before is on "
                                 f"the card: `landfish logger ls`)")
     return _emit(args, payload, text, session)
+
+
+def _card_log_digest(rig, name: str) -> str:
+    """The run digest (host.digest) of a log as the virtual card holds it: equal digests, equal logs."""
+    from hil_sim.rig.logger_rig import mtools
+    from host.digest import run_digest
+
+    rig.flush_card()
+    return run_digest(mtools(["mtype", f"::{name}"], rig.image_path, binary=True))
 
 
 def register(sub) -> None:

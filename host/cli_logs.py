@@ -51,13 +51,14 @@ def cmd_download(args) -> int:
     """Fetch logs from the logger into --out, each verified end to end; one line per file."""
     from tqdm import tqdm
 
+    from host.digest import run_digest
     from host.logger_client import DownloadError, UnsafeNameError
     from host.logger_session import open_logger
 
     if not args.names and not args.all:
         raise LandfishError("name the logs to download (see `landfish logger ls`) or give --all")
     results, failures = [], []
-    with open_logger(args.port, args.rig, args.rig_sets) as session:
+    with open_logger(args.port, args.rig, args.rig_sets, record=args.record) as session:
         client = session.client
         listed = {e.name: e for e in client.ls()}
         wanted = list(listed) if args.all else args.names
@@ -90,7 +91,8 @@ def cmd_download(args) -> int:
             {"name": r.name, "path": str(r.path), "size": r.size, "verified": r.verified, "checksum": r.checksum,
              "crc32": f"{r.crc32:08x}" if r.crc32 is not None else None, "resumed_from": r.resumed_from,
              "chunks": r.chunks, "retransmissions": r.retransmissions, "seconds": r.seconds,
-             "bytes_per_s": r.bytes_per_s, "note": r.note} for r in results], "failed": failures})
+             "bytes_per_s": r.bytes_per_s, "note": r.note, "digest": run_digest(r.path.read_bytes())}
+            for r in results], "failed": failures})
     if failures:
         raise LandfishError("; ".join(f["error"] for f in failures))
     return 0

@@ -30,7 +30,7 @@ def _trial_runner(args, workers: int):
     On a cluster (--scheduler) the runner carries the boards' ELFs to the workers."""
     from host.cli_trial import stage_bar, trial_runner_from_args
 
-    runner = trial_runner_from_args(args, ship_firmware=bool(args.scheduler))
+    runner = trial_runner_from_args(args, ship_firmware=bool(args.scheduler), record=args.record or None)
     if workers > 1 or args.scheduler:
         return runner  # in worker processes or on a cluster: only the study's bar over the trials
 
@@ -123,5 +123,7 @@ def register(sub) -> None:
                    "(default: one per core, at most 4)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run the virtual trials as tasks on this "
                    "dask.distributed cluster (the boards' ELFs go with them; resumable as ever)")
+    p.add_argument("--record", action="store_true", help="virtual only: record each trial's links into its folder "
+                   "(rig-record.jsonl; `landfish rig replay` runs one again)")
     p.add_argument("--json", action="store_true", help="print a JSON summary (trials, ok, doubtful, failed, report)")
     p.set_defaults(func=cmd_study)

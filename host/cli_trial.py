@@ -25,6 +25,10 @@ def add_rig_arguments(parser) -> None:
     parser.add_argument("--rig-set", metavar="NAME=VALUE", action="append", default=[], dest="rig_sets",
                         help="a virtual landfish setting: plant (stop_pos_deg=41), logger (card_mb=128) or landfish "
                              "(perturb=true, imu_seed=3); repeatable")
+    parser.add_argument("--rtc-epoch", type=int, metavar="UNIX_S", dest="rtc_epoch_s",
+                        help="set the logger's clock to this (s since 1970, UTC) before each trial (default: a fixed "
+                             "epoch on a virtual rig, so its logs are the same every run; this computer's clock on a "
+                             "real robot)")
     _add_params_options(parser)
     parser.add_argument("--window", type=float, nargs=2, default=DEFAULT_WINDOW_S, metavar=("A", "B"),
                         help="steady window in s from the start of motion (default 15 35)")
@@ -61,24 +65,35 @@ def _connector(args, params, ship_firmware: bool = False):
 
 class TrialRunner:
     """runner(spec, out_dir, progress=None) -> dict: one trial on the rig the arguments named. Picklable, so a study
-    can run trials in worker processes (each connection is opened by the trial itself)."""
+    can run trials in worker processes (each connection is opened by the trial itself).
 
-    def __init__(self, connect, params, window_s):
+    record: a file to record the virtual rig's links into (host.rig_record), or True for RIG_RECORD_NAME in each
+    trial's folder (a study); rtc_epoch_s: the logger clock's setting (None: run_trial's default)."""
+
+    def __init__(self, connect, params, window_s, record: Path | bool | None = None, rtc_epoch_s: int | None = None):
         self.connect, self.params, self.window_s = connect, params, window_s
+        self.record, self.rtc_epoch_s = record, rtc_epoch_s
 
     def __call__(self, spec, out_dir: Path, progress=None) -> dict:
-        from host.trial import run_trial
+        from host.trial import RIG_RECORD_NAME, run_trial
 
-        return run_trial(spec, out_dir, self.connect, self.params, progress=progress, window_s=self.window_s)
+        record = self.record if isinstance(self.record, Path) else Path(out_dir) / RIG_RECORD_NAME if self.record else None
+        connect = functools.partial(self.connect, record=record) if record is not None else self.connect
+        return run_trial(spec, out_dir, connect, self.params, progress=progress, window_s=self.window_s,
+                         rtc_epoch_s=self.rtc_epoch_s)
 
 
-def trial_runner_from_args(args, ship_firmware: bool = False) -> TrialRunner:
+def trial_runner_from_args(args, ship_firmware: bool = False, record: Path | bool | None = None) -> TrialRunner:
     """The TrialRunner for the rig the arguments name (virtual or real); a bad rig option raises before any trial.
     ship_firmware: the virtual landfish's ELFs travel with the runner (a study on a cluster)."""
     from host.cli import _params, _window
 
+    if args.rtc_epoch_s is not None and not 0 <= args.rtc_epoch_s < 2**32:
+        raise ParameterError(f"--rtc-epoch must be seconds since 1970 within 0 .. {2**32 - 1}, not {args.rtc_epoch_s}")
+    if record and args.rig != "virtual":
+        raise ParameterError("--record needs --rig virtual (it records an emulated rig's links)")
     params = _params(args)
-    return TrialRunner(_connector(args, params, ship_firmware), params, _window(args))
+    return TrialRunner(_connector(args, params, ship_firmware), params, _window(args), record, args.rtc_epoch_s)
 
 
 @contextlib.contextmanager
@@ -107,7 +122,7 @@ def cmd_trial(args) -> int:
     from host.trial import TrialSpec
 
     spec = TrialSpec(args.freq, args.amp_deg, args.beta, args.duration, args.trial_id or "")
-    runner = trial_runner_from_args(args)
+    runner = trial_runner_from_args(args, record=args.record)
     with stage_bar(args.json) as progress:
         result = runner(spec, args.out, progress)
     status = result["status"]
@@ -160,6 +175,8 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=45.0, metavar="S", help="gait length (default 45 s)")
     p.add_argument("--trial-id", metavar="ID", help="names the log's trial (default f<freq>_a<amp>)")
     add_rig_arguments(p)
+    p.add_argument("--record", type=Path, metavar="FILE", help="virtual only: write every byte of both boards' links "
+                   "with its emulated cycle (JSON lines; `landfish rig replay FILE` runs it again)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     p.set_defaults(func=cmd_trial)

@@ -81,7 +81,7 @@ def run_gait_virtual(rig, freq_hz: float, amp_deg: float, duration_s: float, set
 
     Returns run_gait's keys, truth included, plus the final status.
     """
-    client = DriveClient(RigLine(rig, rig.chip, "virtual drive", timeout_s=2.0))
+    client = DriveClient(RigLine(rig, rig.chip, "virtual drive", timeout_s=2.0, board="drive"))
     client.wait_boot(BOOT_WAIT_S)
     client.identify()
     client.calibrate()

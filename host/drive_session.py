@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+from pathlib import Path
 
 from hil_sim.errors import ParameterError
+from hil_sim.rig.boards import build_rig, rig_links
 from host.drive_client import DriveClient
+from host.rig_record import recording
 from host.transport import RigLine, SerialLine
 
 BOOT_WAIT_S = 5.0  # an emulated drive's boot message comes within milliseconds; this is a hang guard
@@ -40,11 +43,12 @@ class DriveSession:
 
 
 @contextlib.contextmanager
-def open_drive(port: str | None, rig: str | None, rig_sets: list[str], params=None):
+def open_drive(port: str | None, rig: str | None, rig_sets: list[str], params=None, record: Path | None = None):
     """Yield a DriveSession on --port PATH or --rig virtual; the rig is freed afterwards.
 
     A virtual drive runs in this process on its own clock (host.transport.RigLine): emulated time passes only while
-    the client waits, so the same command gives the same run.
+    the client waits, so the same command gives the same run. record: write the session's bytes there
+    (host.rig_record; virtual only).
     """
     if rig is None and port is None:
         raise ParameterError("give --port PATH (see `landfish devices`) or --rig virtual")
@@ -53,12 +57,9 @@ def open_drive(port: str | None, rig: str | None, rig_sets: list[str], params=No
     if rig is not None and port is not None:
         raise ParameterError("give either --port or --rig virtual, not both")
     if rig == "virtual":
-        from hil_sim.plant.tail_drive import TailDriveParams
-        from hil_sim.rig.drive_rig import DriveRig
-
-        plant = TailDriveParams().with_overrides(parse_rig_sets(rig_sets))
-        with DriveRig(plant) as virtual:
-            line = RigLine(virtual, virtual.chip, "virtual drive", timeout_s=2.0)
+        sets = parse_rig_sets(rig_sets)
+        with build_rig("drive", sets) as virtual, recording(record, "drive", sets, virtual):
+            line = RigLine(virtual, rig_links("drive", virtual)["drive"], "virtual drive", timeout_s=2.0, board="drive")
             client = DriveClient(line)
             client.wait_boot(BOOT_WAIT_S)
             client.identify(params)
@@ -66,6 +67,8 @@ def open_drive(port: str | None, rig: str | None, rig_sets: list[str], params=No
         return
     if rig_sets:
         raise ParameterError("--rig-set needs --rig virtual")
+    if record is not None:
+        raise ParameterError("--record needs --rig virtual (it records an emulated rig's links)")
     with SerialLine(port, timeout_s=2.0) as line:
         client = DriveClient(line)
         client.identify(params)

@@ -71,11 +71,11 @@ class ShippedVirtualBoards:
     params: object  # hil_sim.params.Params
     firmware: ShippedFirmware
 
-    def __call__(self) -> contextlib.AbstractContextManager:
+    def __call__(self, record: Path | None = None) -> contextlib.AbstractContextManager:
         from host.trial import virtual_boards
 
         drive_elf, logger_elf = self.firmware.paths()
-        return virtual_boards(self.rig_sets, self.params, drive_elf=drive_elf, logger_elf=logger_elf)
+        return virtual_boards(self.rig_sets, self.params, drive_elf=drive_elf, logger_elf=logger_elf, record=record)
 
 
 def remote_trial(run_trial, spec) -> tuple[dict, dict[str, bytes], float]:

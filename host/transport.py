@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import weakref
 
 import serial
 from serial.tools import list_ports
@@ -144,26 +145,85 @@ class SerialLine:
             dropped.extend(chunk)
 
 
+class RigClock:
+    """The virtual clock of one emulated rig in this process, shared by every line on it (the landfish's two boards).
+
+    step() runs the rig one slice, then takes what each line's chip sent during it into that line's buffer, so every
+    byte a board sends is taken at the end of the slice it was sent in, whichever line stepped the rig and whenever
+    the host reads it. A recorder (host.rig_record.RigRecorder) sees each board's bytes with that slice's number and
+    emulated time, and each host write with the slice after which it entered the chip.
+    """
+
+    _clocks: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+    def __init__(self, rig):
+        self.rig = rig
+        self.lines: list[RigLine] = []
+        self.steps = 0  # slices run through this clock
+        self.recorder = None
+        rig.clock_held = True  # the rig's background thread (BackgroundRig.start) is refused from now on
+
+    @classmethod
+    def of(cls, rig) -> RigClock:
+        """The rig's clock, made on first use."""
+        clock = cls._clocks.get(rig)
+        if clock is None:
+            clock = cls._clocks[rig] = cls(rig)
+        return clock
+
+    def now(self) -> float:
+        """The rig's emulated time, in seconds."""
+        return self.rig.time_s
+
+    def attach(self, line: RigLine) -> None:
+        """A line joins the clock; what its chip sent before is its first input."""
+        self.lines.append(line)
+        self._take(line)
+
+    def _take(self, line: RigLine) -> None:
+        data = line.chip.uart_read(line.uart)
+        if data:
+            line._buffer.extend(data)
+            if self.recorder is not None:
+                self.recorder.board_bytes(line.board, self.steps, self.now(), data)
+
+    def step(self) -> None:
+        """Run the rig one slice and take every board's output of that slice."""
+        self.rig.step()
+        self.steps += 1
+        for line in self.lines:
+            self._take(line)
+
+    def write(self, line: RigLine, data: bytes) -> None:
+        """Bytes from the host into the line's chip UART, now."""
+        if self.recorder is not None:
+            self.recorder.host_bytes(line.board, self.steps, self.now(), data)
+        line.chip.uart_write(data, line.uart)
+
+
 class RigLine:
     """A board's serial link on an emulated rig in this process, on the rig's own clock (the virtual clock).
 
     Emulated time advances only while the host waits: a read steps the rig one slice at a time until its bytes are
     there or its timeout has passed in emulated seconds, and written bytes enter the chip's UART at the current
     emulated cycle. The host's own computation takes no emulated time, so the same commands give the same run,
-    byte for byte, whatever the machine's load. Several lines may share one rig (the landfish's two boards): each
-    keeps the bytes its chip sent while another line was stepping the rig.
+    byte for byte, whatever the machine's load. Several lines may share one rig (the landfish's two boards), through
+    the rig's RigClock: each keeps the bytes its chip sent while another line was stepping the rig.
 
-    rig: has step() and time_s; chip: has uart_read() and uart_write() (hil_sim.emu.Chip).
+    rig: has step() and time_s; chip: has uart_read() and uart_write() (hil_sim.emu.Chip); board names the link in
+    a recording (drive, logger).
     """
 
-    def __init__(self, rig, chip, port: str, timeout_s: float = 1.0, uart: int = 0):
+    def __init__(self, rig, chip, port: str, timeout_s: float = 1.0, uart: int = 0, board: str = "board"):
         self.rig = rig
         self.chip = chip
         self.port = port
         self.timeout_s = timeout_s
         self.uart = uart
+        self.board = board
         self._buffer = bytearray()
-        rig.clock_held = True  # the rig's background thread (BackgroundRig.start) is refused from now on
+        self.clock = RigClock.of(rig)
+        self.clock.attach(self)
 
     def __enter__(self) -> RigLine:
         return self
@@ -176,17 +236,13 @@ class RigLine:
 
     def now(self) -> float:
         """The rig's emulated time, in seconds."""
-        return self.rig.time_s
+        return self.clock.now()
 
     def _passed(self, deadline_s: float) -> bool:
         return self.now() >= deadline_s - EMULATED_EPSILON_S
 
-    def _pull(self) -> None:
-        self._buffer.extend(self.chip.uart_read(self.uart))
-
     def _step(self) -> None:
-        self.rig.step()
-        self._pull()
+        self.clock.step()
 
     def sleep(self, seconds: float) -> None:
         """Run the rig for seconds of emulated time (at least one slice when seconds > 0, so a caller that waits in
@@ -202,13 +258,12 @@ class RigLine:
         """Send bytes followed by a newline; they reach the chip's UART now, in emulated time."""
         if not data.endswith(b"\n"):
             data += b"\n"
-        self.chip.uart_write(data, self.uart)
+        self.clock.write(self, data)
 
     def read_line(self, timeout_s: float | None = None) -> bytes | None:
         """The next complete line without its newline, or None when none arrives within the timeout (emulated)."""
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         deadline = self.now() + timeout_s
-        self._pull()
         stepped = False
         while True:
             end = self._buffer.find(b"\n")
@@ -226,7 +281,6 @@ class RigLine:
         """The next n raw bytes, or fewer if the timeout (emulated) ends first; after read_line's leftovers."""
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         deadline = self.now() + timeout_s
-        self._pull()
         stepped = False
         while len(self._buffer) < n and timeout_s > 0 and not (stepped and self._passed(deadline)):
             self._step()
@@ -237,7 +291,6 @@ class RigLine:
 
     def drain(self, quiet_s: float = 0.05) -> bytes:
         """Discard input until the line has been quiet for quiet_s of emulated time; return what was discarded."""
-        self._pull()
         dropped = bytearray(self._buffer)
         self._buffer.clear()
         quiet_from = self.now()

@@ -30,6 +30,7 @@ import numpy as np
 
 from hil_sim.errors import LandfishError, ParameterError
 from hil_sim.params import Params
+from hil_sim.rig.boards import build_rig, rig_links
 from host import trial_status
 from host.digest import run_digest
 from host.logger_client import WHEEL_DECODER_EDGES_PER_S, WHEEL_DECODERS
@@ -40,6 +41,7 @@ EDGE_MARGIN = 1.25        # a trial's predicted wheel edge rate times this must 
 STILL_S = 2.0             # emulated/device seconds of stillness logged before the gait starts
 SETTLE_S = 0.5            # after the gait's ramp-out, before the log is closed
 TRIAL_JSON = "trial.json"
+RIG_RECORD_NAME = "rig-record.jsonl"  # a trial's recording of its rig's links in its folder (study --record)
 Progress = Callable[[str, float], None]  # (stage, fraction of that stage done)
 
 
@@ -83,26 +85,29 @@ Connect = Callable[[], contextlib.AbstractContextManager]  # a fresh connection 
 
 @contextlib.contextmanager
 def virtual_boards(rig_sets: dict[str, object] | None = None, params: Params | None = None,
-                   drive_elf: Path | None = None, logger_elf: Path | None = None) -> Iterator[TrialBoards]:
+                   drive_elf: Path | None = None, logger_elf: Path | None = None,
+                   record: Path | None = None) -> Iterator[TrialBoards]:
     """A fresh virtual landfish (its settings from --rig-set names), both boards connected and identified; the ELFs
-    default to this checkout's builds."""
-    from hil_sim.rig.landfish_rig import LandfishRig, LandfishRigSettings
+    default to this checkout's builds; record: write the session's bytes there (host.rig_record)."""
     from host.drive_client import DriveClient
     from host.logger_client import LoggerClient
     from host.logger_session import BOOT_WAIT_S
+    from host.rig_record import recording
     from host.transport import RigLine
 
-    settings = LandfishRigSettings.from_overrides(rig_sets or {})
-    with LandfishRig(settings, params, drive_elf=drive_elf, logger_elf=logger_elf) as rig:
+    sets = dict(rig_sets or {})
+    with build_rig("landfish", sets, params, drive_elf=drive_elf, logger_elf=logger_elf) as rig:
         try:
-            # Both links on the rig's own clock: emulated time passes only while a client waits (RigLine).
-            drive = DriveClient(RigLine(rig, rig.drive.chip, "virtual drive", timeout_s=2.0))
-            logger = LoggerClient(RigLine(rig, rig.logger, "virtual logger", timeout_s=2.0))
-            drive.wait_boot(BOOT_WAIT_S)
-            logger.wait_boot(BOOT_WAIT_S)
-            drive.identify(params)
-            logger.identify()
-            yield TrialBoards(drive, logger, rig)
+            with recording(record, "landfish", sets, rig, params, drive_elf, logger_elf):
+                # Both links on the rig's own clock: emulated time passes only while a client waits (RigLine).
+                links = rig_links("landfish", rig)
+                drive = DriveClient(RigLine(rig, links["drive"], "virtual drive", timeout_s=2.0, board="drive"))
+                logger = LoggerClient(RigLine(rig, links["logger"], "virtual logger", timeout_s=2.0, board="logger"))
+                drive.wait_boot(BOOT_WAIT_S)
+                logger.wait_boot(BOOT_WAIT_S)
+                drive.identify(params)
+                logger.identify()
+                yield TrialBoards(drive, logger, rig)
         finally:
             rig.remove_image()
 
@@ -176,8 +181,10 @@ def _failed(spec: TrialSpec, out_dir: Path, reasons: list[Reason], started: floa
 
 
 def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Params,
-              progress: Progress | None = None, window_s: tuple[float, float] | None = None) -> dict:
-    """Run one trial into out_dir (see the module docstring); returns what trial.json holds."""
+              progress: Progress | None = None, window_s: tuple[float, float] | None = None,
+              rtc_epoch_s: int | None = None) -> dict:
+    """Run one trial into out_dir (see the module docstring); returns what trial.json holds. rtc_epoch_s: what the
+    logger's clock is set to (default: VIRTUAL_RTC_EPOCH_S on a virtual rig, this computer's clock on a real one)."""
     from host.drive_client import DriveError
     from host.logger_client import LoggerError
     from host.transport import TransportError
@@ -198,7 +205,9 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
             stage = "setting up"
             report(stage, 0.0)
             # A virtual run takes nothing from the outside world: its clock starts at a fixed epoch.
-            logger.rtc(VIRTUAL_RTC_EPOCH_S if boards.rig is not None else int(dt.datetime.now(dt.UTC).timestamp()))
+            if rtc_epoch_s is None:
+                rtc_epoch_s = VIRTUAL_RTC_EPOCH_S if boards.rig is not None else int(dt.datetime.now(dt.UTC).timestamp())
+            logger.rtc(rtc_epoch_s)
             for name, value in (("amp_deg", spec.amp_deg), ("freq_hz", spec.freq_hz), ("beta_rad", spec.beta_rad),
                                 ("wheel_counts_per_rev", params.wheel_counts_per_rev),
                                 ("wheel_diameter_m", params.wheel_diameter), ("track_width_m", params.track_width)):

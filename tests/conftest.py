@@ -1,4 +1,9 @@
-"""Shared fixtures: the reference rig's parameters, lossless and lossy variants."""
+"""Shared fixtures: the reference rig's parameters, lossless and lossy variants; firmware variants built on demand."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -13,3 +18,29 @@ def params():
 @pytest.fixture(scope="session")
 def lossless(params):
     return params.replace(Cd1=0.0, Cd2=0.0, mu_k=0.0, c1=0.0, c2=0.0, k1=0.0)
+
+
+@pytest.fixture(scope="session")
+def firmware_variant(tmp_path_factory):
+    """build(env, **defines) -> Path: a board's firmware built by PlatformIO with extra -D defines (a deliberately
+    changed constant), into its own build folder, so the checkout's .pio/build stays as it is."""
+    root = Path(__file__).resolve().parents[1]
+    pio = Path(sys.executable).with_name("pio")
+    built: dict[tuple, Path] = {}
+
+    def build(env: str, **defines) -> Path:
+        key = (env, tuple(sorted(defines.items())))
+        if key not in built:
+            out = tmp_path_factory.mktemp(f"variant-{env}")
+            flags = " ".join(f"-D{name}={value}" for name, value in sorted(defines.items()))
+            environ = dict(os.environ, PLATFORMIO_BUILD_DIR=str(out), PLATFORMIO_BUILD_FLAGS=flags,
+                           PLATFORMIO_SETTING_ENABLE_TELEMETRY="No", PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL="36500",
+                           PLATFORMIO_DISABLE_PROGRESSBAR="true")
+            environ.setdefault("PLATFORMIO_CORE_DIR", str(root / ".pio-core"))
+            run = subprocess.run([str(pio), "run", "-e", env], cwd=root, env=environ, capture_output=True, text=True,
+                                 timeout=600)
+            assert run.returncode == 0, f"building the {env} variant failed:\n{(run.stdout + run.stderr)[-4000:]}"
+            built[key] = out / env / "firmware.elf"
+        return built[key]
+
+    return build

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import abc
+import math
 import threading
+import time
 from typing import Self
+
+from hil_sim.errors import ParameterError
 
 
 class BackgroundRig(abc.ABC):
@@ -26,22 +30,33 @@ class BackgroundRig(abc.ABC):
     def step(self) -> object:
         """Advance the rig one slice (the subclass's lock step)."""
 
-    def start(self) -> None:
+    def start(self, speed: float | None = None) -> None:
         """Run step() in a background thread until stop(); does nothing when already running.
 
-        Refused once a host holds the rig's clock (host.transport.RigLine steps it itself): two steppers would race.
+        speed: None runs as fast as the machine allows; a positive number paces the rig at that many emulated seconds
+        per wall second (1.0: real time, so a person sees the board's true timing), never ahead of it (a loaded
+        machine may fall behind). The subclass has time_s. Refused once a host holds the rig's clock
+        (host.transport.RigLine steps it itself): two steppers would race.
         """
         if self.clock_held:
             raise RuntimeError(f"{self.thread_name}: a host steps this rig on its virtual clock; it cannot also run free")
+        if speed is not None and not (math.isfinite(speed) and speed > 0):
+            raise ParameterError(f"the rig's speed must be a positive number of emulated seconds per second, not {speed}")
         if self._thread is not None:
             return
         self._stop.clear()
-        self._thread = threading.Thread(target=self._loop, name=self.thread_name, daemon=True)
+        self._thread = threading.Thread(target=self._loop, args=(speed,), name=self.thread_name, daemon=True)
         self._thread.start()
 
-    def _loop(self) -> None:
+    def _loop(self, speed: float | None) -> None:
+        wall0, emulated0 = time.monotonic(), self.time_s
         while not self._stop.is_set():
             self.step()
+            if speed is not None:
+                # Sleep until the wall clock has caught up with the emulated time this slice reached.
+                ahead_s = (self.time_s - emulated0) / speed - (time.monotonic() - wall0)
+                if ahead_s > 0:
+                    self._stop.wait(ahead_s)
 
     def stop(self) -> None:
         """Stop the background thread and wait for its last step (the rig keeps its state)."""

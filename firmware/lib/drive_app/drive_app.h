@@ -25,7 +25,9 @@ bool drive_port_save(const uint8_t* image, size_t len);
 #define DRIVE_APP_FW_VERSION "0.1.0"
 #define DRIVE_APP_MOTOR_COUNTS_PER_REV 3200UL  // 64 counts x 50:1 at 4x decoding
 #define DRIVE_APP_GEAR_MOTOR_TEETH 35
-#define DRIVE_APP_GEAR_TAIL_TEETH 95
+#ifndef DRIVE_APP_GEAR_TAIL_TEETH
+#define DRIVE_APP_GEAR_TAIL_TEETH 95  // a build flag may change it (another gear set; the replay test's variant)
+#endif
 // Motor encoder counts per radian of tail angle, about 1382.4 (ref_sine_counts_per_tail_rad, at compile time).
 static constexpr float DRIVE_APP_COUNTS_PER_RAD = (float)(DRIVE_APP_MOTOR_COUNTS_PER_REV * DRIVE_APP_GEAR_TAIL_TEETH)
                                               / (DRIVE_APP_GEAR_MOTOR_TEETH * 6.28318530718f);
