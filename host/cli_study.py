@@ -70,12 +70,15 @@ def _workers(args) -> int:
 
 def cmd_study(args) -> int:
     """Run the study and write its report; exit 3 when a trial failed, else 4 when one is doubtful, else 0."""
-    from host.cli import EXIT_DOUBTFUL, EXIT_PARTIAL, _params, _print_json
+    from host.cli import EXIT_DOUBTFUL, EXIT_PARTIAL, _params, _print_json, _window
     from host.report import write_report
     from host.study import check_resume, run_study, study_specs
+    from host.trial import check_trial_inputs
 
     specs = study_specs(_flat(args.freqs), _flat(args.amps_deg), args.duration, args.beta)
     params = _params(args)
+    for spec in specs:  # every trial's gait and window, before the rig is touched
+        check_trial_inputs(spec, params, _window(args))
     check_resume(args.out, specs)  # before the rig is touched
     workers = _workers(args)
     result = run_study(specs, args.out, _trial_runner(args, workers), progress=False if args.json else None,

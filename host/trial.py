@@ -28,12 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hil_sim.errors import LandfishError, ParameterError
+from hil_sim.errors import InputError, LandfishError, ParameterError
+from hil_sim.model.steady_state import check_window
 from hil_sim.params import Params
 from hil_sim.rig.boards import build_rig, rig_links
 from host import trial_status
 from host.digest import run_digest
 from host.logger_client import WHEEL_DECODER_EDGES_PER_S, WHEEL_DECODERS
+from host.protocol import LOGGER_SPEC, SPEC, ProtocolError
 from host.trial_status import Reason, failure, status_fields
 
 VIRTUAL_RTC_EPOCH_S = 1_798_761_600  # 2027-01-01T00:00:00Z: the RTC a virtual trial sets
@@ -180,6 +182,27 @@ def _failed(spec: TrialSpec, out_dir: Path, reasons: list[Reason], started: floa
     return result
 
 
+def check_trial_inputs(spec: TrialSpec, params: Params, window_s: tuple[float, float] | None = None) -> None:
+    """Refuse, before anything is made or moved, what the boards or the analysis would refuse later: the gait's values
+    against the drive's and the logger's ranges (their protocol specs), the rig constants against the logger's, and
+    the steady window against the gait's length. ParameterError, one line."""
+    values = {"amp_deg": spec.amp_deg, "freq_hz": spec.freq_hz, "beta_rad": spec.beta_rad,
+              "wheel_counts_per_rev": params.wheel_counts_per_rev, "wheel_diameter_m": params.wheel_diameter,
+              "track_width_m": params.track_width}
+    for board, board_spec in (("drive", SPEC), ("logger", LOGGER_SPEC)):
+        for name, value in values.items():
+            if name in board_spec.params:
+                try:
+                    board_spec.params[name].check(value)
+                except ProtocolError as exc:
+                    raise ParameterError(f"the {board} refuses {exc}") from None
+    if window_s is not None:
+        try:
+            check_window(window_s, spec.duration_s, 1.0 / spec.freq_hz)
+        except InputError as exc:
+            raise ParameterError(f"--window: {exc} (the gait's --duration)") from None
+
+
 def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Params,
               progress: Progress | None = None, window_s: tuple[float, float] | None = None,
               rtc_epoch_s: int | None = None) -> dict:
@@ -189,6 +212,7 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
     from host.logger_client import LoggerError
     from host.transport import TransportError
 
+    check_trial_inputs(spec, params, window_s)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()

@@ -8,10 +8,11 @@ from pathlib import Path
 
 import pytest
 
+from hil_sim.rig.drive_rig import DriveRig
 from host.drive_client import DriveError
 from host.drive_session import open_drive
 from host.protocol import parse_line
-from host.transport import SerialLine
+from host.transport import RigLine
 
 pytestmark = pytest.mark.emu
 
@@ -123,23 +124,16 @@ def test_parameters_survive_a_reset_and_a_corrupt_eeprom_gives_defaults():
         session.client.save()
         session.rig.stop()
         image = session.rig.chip.eeprom_read()
-    from hil_sim.rig.drive_rig import DriveRig
 
     def boot(eeprom):
-        rig = DriveRig(eeprom=eeprom)
-        port = rig.open_port()
-        try:
-            # Open the port before the chip runs: opening a serial port flushes what is already queued.
-            with SerialLine(port) as line:
-                rig.start()
-                lines = [line.read_line(2.0) for _ in range(2)]
-                line.write_line(b"get freq_hz")
-                for _ in range(10):
-                    reply = line.read_line(2.0)
-                    if reply and reply.startswith(b"ok get"):
-                        return [x for x in lines if x], reply
-        finally:
-            rig.close()
+        with DriveRig(eeprom=eeprom) as rig:
+            line = RigLine(rig, rig.chip, "virtual drive", board="drive")  # on the rig's clock: boot, then ask
+            lines = [line.read_line(0.5) for _ in range(2)]
+            line.write_line(b"get freq_hz")
+            for _ in range(10):
+                reply = line.read_line(0.5)
+                if reply and reply.startswith(b"ok get"):
+                    return [x for x in lines if x], reply
         raise AssertionError("no reply")
 
     banner, reply = boot(image)

@@ -33,6 +33,18 @@ class SteadyState:
         return dataclasses.asdict(self)
 
 
+
+def check_window(window_s: tuple[float, float], duration_s: float, longest_period_s: float | None = None) -> None:
+    """Refuse a steady window that a run of duration_s cannot hold (InputError, one line): its end before its start,
+    outside 0..duration_s, or shorter than the longest period it must average over."""
+    t0, t1 = window_s
+    if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+        raise InputError(f"window {t0:g} to {t1:g} s: the end must come after the start")
+    if t0 < 0 or t1 > duration_s:
+        raise InputError(f"window {t0:g} to {t1:g} s does not fit in a {duration_s:g} s run")
+    if longest_period_s is not None and t1 - t0 < longest_period_s:
+        raise InputError(f"window {t0:g} to {t1:g} s is shorter than one period ({longest_period_s:g} s)")
+
 def _position_at(t_s: np.ndarray, x_m: np.ndarray, xdot_m_s: np.ndarray | None, times: np.ndarray) -> np.ndarray:
     """x at `times`: cubic Hermite when the velocity is known (model runs), linear otherwise (measurements)."""
     if xdot_m_s is not None:

@@ -14,7 +14,7 @@ from tqdm import tqdm
 from hil_sim.errors import InputError, LandfishError
 from hil_sim.model.phi_input import SinePhi
 from hil_sim.model.simulate import simulate
-from hil_sim.model.steady_state import DEFAULT_WINDOW_S, steady_state_velocity
+from hil_sim.model.steady_state import DEFAULT_WINDOW_S, check_window, steady_state_velocity
 from hil_sim.params import Params
 
 PAPER_FREQS_HZ = (1.0, 1.5, 2.0)
@@ -70,14 +70,7 @@ def validate_grid(spec: SweepSpec, freqs_hz: Sequence[float], amps_deg: Sequence
     for a in amps_deg:
         if not (math.isfinite(a) and 0 <= abs(a) < 90):
             raise InputError(f"amplitude must be between 0 and 90 deg, not {a:g}")
-    t0, t1 = spec.window_s
-    if not t0 < t1:
-        raise InputError(f"window {t0:g} to {t1:g} s: the end must come after the start")
-    if t0 < 0 or t1 > spec.duration_s:
-        raise InputError(f"window {t0:g} to {t1:g} s does not fit in a {spec.duration_s:g} s run")
-    longest = 1.0 / min(freqs_hz)
-    if t1 - t0 < longest:
-        raise InputError(f"window {t0:g} to {t1:g} s is shorter than one period at {min(freqs_hz):g} Hz")
+    check_window(spec.window_s, spec.duration_s, 1.0 / min(freqs_hz))
     return [(float(f), float(a)) for f in freqs_hz for a in amps_deg]
 
 

@@ -17,7 +17,7 @@ from hil_sim.model.chain.simulate import simulate_robot
 from hil_sim.model.phi_input import SinePhi
 from hil_sim.model.robot import Robot, gearmotor_joint_defaults
 from hil_sim.model.simulate import simulate
-from hil_sim.model.steady_state import DEFAULT_WINDOW_S, steady_state_velocity
+from hil_sim.model.steady_state import DEFAULT_WINDOW_S, check_window, steady_state_velocity
 from hil_sim.model.sweep import DEFAULT_DURATION_S, parallel_map
 from hil_sim.params import Params, load_params
 
@@ -164,9 +164,7 @@ def validate(spec: RobotSweepSpec, grid: Sequence[Sequence[float]]) -> list[tupl
             raise InputError(f"--vary {path}: no values")
         for value in values:
             spec.robot.with_value(path, value)  # RobotError names the path and the problem
-    t0, t1 = spec.window_s
-    if not t0 < t1 or t0 < 0 or t1 > spec.duration_s:
-        raise InputError(f"window {t0:g} to {t1:g} s does not fit in a {spec.duration_s:g} s run")
+    check_window(spec.window_s, spec.duration_s)
     return [tuple(float(v) for v in combo) for combo in itertools.product(*grid)]
 
 
