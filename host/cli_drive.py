@@ -7,7 +7,6 @@ import json
 import math
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -172,10 +171,8 @@ def _drive_monitor(args, session) -> int:
                 else:
                     print(f"{s.t_ms:9d} ms  ref {s.phi_ref_deg:7.2f}  phi {s.phi_deg:7.2f} deg  "
                           f"duty {s.duty:6.3f}  {s.state}", flush=True)
-    except KeyboardInterrupt:
-        pass
     finally:
-        client.request("telemetry", 0)
+        client.request("telemetry", 0)  # then Ctrl-C goes on to main: "interrupted", exit 130
     return 0
 
 
@@ -195,17 +192,12 @@ def open_rig_ports(board: str, rig) -> dict[str, str]:
     return {f"{board}_port": rig.open_port()}
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
-
-
 def cmd_rig_up(args) -> int:
     speed = 1.0 if args.realtime else args.speed
     if speed is not None and not (math.isfinite(speed) and speed > 0):
         raise InputError(f"--speed must be a positive number of emulated seconds per second, not {speed:g}")
     rig = build_rig(args.board, args.rig_sets)
-    previous = signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops it as Ctrl-C does: the card is committed
-    try:
+    try:  # Ctrl-C or `kill` (main turns SIGTERM into KeyboardInterrupt): the card is committed, then exit 130 or 143
         ports = open_rig_ports(args.board, rig)
         rig.start(speed)
         print(json.dumps({"board": args.board, **ports, "speed": speed}), flush=True)
@@ -215,10 +207,7 @@ def cmd_rig_up(args) -> int:
         end = time.monotonic() + args.seconds if args.seconds else math.inf
         while time.monotonic() < end:
             time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
     finally:
-        signal.signal(signal.SIGTERM, previous)
         rig.close()
         if args.board != "drive":
             rig.remove_image()  # a fresh card's temporary image; a card_image=FILE stays

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from hil_sim.errors import InputError, LandfishError
 from hil_sim.model.sweep import PAPER_AMPS_DEG, PAPER_FREQS_HZ
+from hil_sim.workers import end_workers, worker_pool
 from host import trial_status
 from host.tables import atomic_output, write_csv_rows
 from host.trial import TrialSpec
@@ -415,10 +416,9 @@ def _run_parallel(todo: list, out_dir: Path, run_trial: TrialRunner, workers: in
                   finish) -> None:
     """The trials of todo in a pool of worker processes, each outcome recorded as it comes (see run_study)."""
     import concurrent.futures as cf
-    import multiprocessing
 
-    context = multiprocessing.get_context("spawn")  # a fresh interpreter: no threads or open ports inherited
-    with cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context) as pool:
+    # spawn: a fresh interpreter, no threads or open ports inherited; the workers end with this process
+    with worker_pool(min(workers, len(todo)), "spawn") as pool:
         futures = {}
         for spec in todo:
             begin(spec, "queued")
@@ -438,7 +438,7 @@ def _run_parallel(todo: list, out_dir: Path, run_trial: TrialRunner, workers: in
                     outcome, elapsed = crashed(spec, exc, "".join(traceback.format_exception(exc))), math.nan
                 finish(spec, outcome, elapsed)
         except BaseException as exc:
-            pool.shutdown(wait=False, cancel_futures=True)
+            end_workers(pool)
             for spec in todo:
                 if spec.trial_id not in done:
                     stopped(spec, str(exc) if isinstance(exc, LandfishError) else "interrupted")

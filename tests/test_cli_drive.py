@@ -138,8 +138,8 @@ def test_rig_up_landfish_serves_both_boards_until_interrupted():
             assert identify_when_booted(DriveClient(drive_line)).board == "redboard_drive"
             assert identify_when_booted(LoggerClient(logger_line)).board == "mega_logger"
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) == 0
-        assert proc.stderr.read() == ""  # --json: no note
+        assert proc.wait(timeout=30) == 130  # Ctrl-C: the card committed, then "interrupted"
+        assert proc.stderr.read() == "landfish: interrupted\n"  # --json: no other note
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 
 from tqdm import tqdm
 
@@ -16,6 +15,7 @@ from hil_sim.model.phi_input import SinePhi
 from hil_sim.model.simulate import simulate
 from hil_sim.model.steady_state import DEFAULT_WINDOW_S, check_window, steady_state_velocity
 from hil_sim.params import Params
+from hil_sim.workers import worker_pool
 
 PAPER_FREQS_HZ = (1.0, 1.5, 2.0)
 PAPER_AMPS_DEG = (15.0, 20.0, 25.0, 30.0, 35.0)
@@ -86,8 +86,7 @@ def _local_results(spec, chunks: list[list], workers: int, run_chunk=_run_chunk)
         for chunk in chunks:
             yield run_chunk(spec, chunk)
         return
-    context = multiprocessing.get_context("fork")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with worker_pool(workers, "fork") as pool:  # its workers end with this process, and at once on Ctrl-C
         futures = [pool.submit(run_chunk, spec, chunk) for chunk in chunks]
         for future in as_completed(futures):
             yield future.result()
