@@ -29,11 +29,25 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _floats(text: str) -> list[float]:
-    """'1,1.5,2' -> [1.0, 1.5, 2.0]; an empty string is an empty list."""
+    """'1,1.5,2' -> [1.0, 1.5, 2.0]: finite numbers, none missing ('1,,2' and '1,nan' are refused)."""
+    items = [item.strip() for item in text.split(",")]
     try:
-        return [float(item) for item in text.split(",") if item.strip()]
+        values = [float(item) for item in items]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}'") from None
+        bad = next(item for item in items if not _is_number(item))
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}' ('{bad}' is not a number)"
+                                         ) from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got '{text}'")
+    return values
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _json_safe(value):
@@ -185,7 +199,7 @@ def cmd_sweep(args) -> int:
         return cli_model.cmd_sweep_robot(args)
     spec = SweepSpec(_params(args), args.duration, _window(args), args.beta, args.ramp)
     rows = run_sweep(spec, args.freqs, args.amps_deg, workers=args.workers, scheduler=args.scheduler,
-                     progress=False if args.json else None)
+                     progress=False if args.json else None, note=lambda text: print(text, file=sys.stderr))
     write_csv_rows(args.out, SWEEP_COLUMNS, ([getattr(r, c) for c in SWEEP_COLUMNS] for r in rows))
     if args.plot:
         from host import plots

@@ -67,6 +67,8 @@ def cmd_devices(args) -> int:
 def cmd_drive(args) -> int:
     from host.drive_session import open_drive
 
+    if args.action == "run" and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InputError(f"--duration must be a positive number of seconds, not {args.duration:g}")
     with open_drive(args.port, args.rig, args.rig_sets, record=args.record) as session:
         client = session.client
         action = args.action

@@ -3,18 +3,16 @@ then its report (report.md, report.html, the Fig. 7 heatmaps)."""
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 RIG_OPTIONS = ("rig", "drive_port", "logger_port", "rig_sets", "scheduler")
 
 
 def _numbers(text: str) -> list[float]:
-    """One --freqs/--amps-deg word: '1.5' or '1,1.5,2'."""
-    try:
-        return [float(item) for item in text.split(",") if item.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected numbers (space- or comma-separated), got '{text}'") from None
+    """One --freqs/--amps-deg word: '1.5' or '1,1.5,2' (host.cli._floats: none missing, all finite)."""
+    from host.cli import _floats
+
+    return _floats(text)
 
 
 def _flat(values) -> list[float]:

@@ -7,6 +7,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 
+from hil_sim.errors import ParameterError
 from host import protocol
 from host.device_client import DeviceClient
 from host.protocol import Notice, ProtocolError, Telemetry
@@ -140,8 +141,12 @@ class DriveClient(DeviceClient):
         """Run the gait for duration_s of the drive's own clock with telemetry, stop, wait for READY.
 
         The motor limit is read before `run` (the record's motor_limit). progress(fraction) is called as the drive's
-        clock advances through the run.
+        clock advances through the run. A duration that is not a positive number of seconds is refused before anything
+        is sent (ParameterError).
         """
+        if isinstance(duration_s, bool) or not isinstance(duration_s, (int, float)) or not (
+                math.isfinite(duration_s) and duration_s > 0):
+            raise ParameterError(f"the run's duration must be a positive number of seconds, not {duration_s!r}")
         limit = self.motor_limit()
         self.request("telemetry", telemetry_hz)
         self.telemetry.clear()

@@ -44,3 +44,27 @@ def firmware_variant(tmp_path_factory):
         return built[key]
 
     return build
+
+
+class Cli:
+    """The landfish command line in a fresh interpreter, and the check every user mistake must pass."""
+
+    root = Path(__file__).resolve().parents[1]
+
+    def run(self, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "host.cli", *map(str, args)], cwd=self.root, capture_output=True,
+                              text=True, timeout=timeout)
+
+    def refused(self, *args: str, needle: str, code: int | None = None) -> str:
+        """Run a command that must be refused: a non-zero exit (code, when given), one line on stderr holding
+        needle, no traceback. Returns the line."""
+        result = self.run(*args)
+        lines = result.stderr.strip().splitlines()
+        assert result.returncode != 0 and (code is None or result.returncode == code), result
+        assert "Traceback" not in result.stderr and len(lines) == 1 and needle in lines[0], result.stderr
+        return lines[0]
+
+
+@pytest.fixture(scope="session")
+def cli() -> Cli:
+    return Cli()

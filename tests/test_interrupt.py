@@ -72,3 +72,30 @@ def test_a_sweep_s_workers_end_when_the_command_is_killed_outright(tmp_path):
     proc.kill()  # SIGKILL: no handler runs in the parent
     proc.wait(timeout=HANG_GUARD_S)
     assert _gone(tag), "workers outlived their parent"
+
+
+def _study(out: Path, tag: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "host.cli", "study", "--rig", "virtual", "--freqs", "1", "1.5",
+                             "--amps-deg", "20", "--duration", "5", "--window", "1.5", "4.5", "--workers", "2",
+                             "--out", str(out), "--json"], cwd=ROOT, env=dict(os.environ, LANDFISH_TEST_TAG=tag),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+@pytest.mark.emu
+def test_a_study_interrupted_mid_trial_ends_its_workers_and_a_resume_finishes_it(tmp_path):
+    out, tag = tmp_path / "study", uuid.uuid4().hex
+    proc = _study(out, tag)
+    deadline = time.monotonic() + HANG_GUARD_S
+    while not list(out.glob("*/LOG*")):  # both trials under way: a log being downloaded
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the study's trials never got as far as their logs"
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=HANG_GUARD_S) == 130
+    assert proc.stderr.read().strip().splitlines()[-1] == "landfish: interrupted"
+    assert _gone(tag), "trial workers outlived the interrupted study"
+    assert not list(out.glob("*/trial.json")) and not list(out.rglob("*.tmp"))  # nothing half-written as finished
+    resumed = _study(out, uuid.uuid4().hex)
+    stdout, stderr = resumed.communicate(timeout=1800)
+    assert resumed.returncode == 0, stderr
+    assert '"ok": 2' in stdout and len(list(out.glob("*/trial.json"))) == 2

@@ -17,6 +17,8 @@ from hil_sim.params import Params
 STEPS_PER_PERIOD = 64      # RK4 steps per tail period at least
 MAX_STEP_S = 0.005         # and never longer than this
 COULOMB_STEP_FACTOR = 4.0  # h <= eps_v / (COULOMB_STEP_FACTOR mu_k g): the smoothed sign is stiff
+BYTES_PER_STEP = 88        # the input (phi, phid, phidd at every half step) and the state, float64
+MAX_RUN_BYTES = 2 << 30    # a run needing more memory than this is refused before it starts
 
 
 @dataclasses.dataclass
@@ -66,6 +68,11 @@ def step_plan(params: Params, period_s: float | None, duration_s: float, rate_hz
     samples = int(math.floor(duration_s * rate_hz + 1e-9))
     if samples < 1:
         raise InputError(f"duration {duration_s} s is shorter than one output interval ({interval} s)")
+    need = (samples * substeps + 1) * BYTES_PER_STEP
+    if need > MAX_RUN_BYTES:
+        longest_s = MAX_RUN_BYTES / BYTES_PER_STEP / substeps / rate_hz
+        raise InputError(f"a {duration_s:g} s run needs about {need / 2**30:.1f} GiB of memory (at most "
+                         f"{MAX_RUN_BYTES / 2**30:g} GiB: up to about {longest_s:,.0f} s of this gait)")
     return interval / substeps, substeps, samples
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Iterator, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import as_completed
 
 from tqdm import tqdm
@@ -21,6 +22,7 @@ PAPER_FREQS_HZ = (1.0, 1.5, 2.0)
 PAPER_AMPS_DEG = (15.0, 20.0, 25.0, 30.0, 35.0)
 DEFAULT_DURATION_S = 45.0
 CHUNKS_PER_WORKER = 8
+LONG_SWEEP_S = 60.0  # a sweep estimated to take longer says so before it starts (run_sweep note)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,26 +136,36 @@ def parallel_map(run_chunk, spec, trials: list, workers: int | None = None, sche
 
 
 def run_sweep(spec: SweepSpec, freqs_hz: Sequence[float] = PAPER_FREQS_HZ, amps_deg: Sequence[float] = PAPER_AMPS_DEG,
-              workers: int | None = None, scheduler: str | None = None, progress: bool | None = None) -> list[SweepRow]:
+              workers: int | None = None, scheduler: str | None = None, progress: bool | None = None,
+              note: Callable[[str], None] | None = None) -> list[SweepRow]:
     """Every (frequency, amplitude) trial, sorted by frequency then amplitude.
 
     workers: local processes (default: all cores); scheduler: a dask.distributed address instead.
-    progress: a progress bar on stderr (None: only when stderr is a terminal).
+    progress: a progress bar on stderr (None: only when stderr is a terminal). note(text): told, before a sweep
+    estimated to take more than LONG_SWEEP_S starts, how many trials and about how long (timed on one trial here).
     """
     trials = validate_grid(spec, freqs_hz, amps_deg)
     if workers is None:
         workers = os.cpu_count() or 1
     if workers < 1:
         raise InputError(f"--workers must be at least 1, not {workers}")
-    # Compile (or load from cache) in this process first, so forked workers inherit the machine code.
+    # Compile (or load from cache) in this process first, so forked workers inherit the machine code; then time one.
     run_trial(dataclasses.replace(spec, duration_s=spec.window_s[1]), trials[0][0], trials[0][1])
-    if scheduler:
-        results = _dask_results(spec, _chunks(trials, 4 * CHUNKS_PER_WORKER), scheduler)
-    else:
-        results = _local_results(spec, _chunks(trials, workers * CHUNKS_PER_WORKER), min(workers, len(trials)))
-    rows: list[SweepRow] = []
-    with tqdm(total=len(trials), unit="trial", desc="sweep", disable=None if progress is None else not progress) as bar:
-        for chunk_rows in results:
-            rows.extend(chunk_rows)
-            bar.update(len(chunk_rows))
+    started = time.perf_counter()
+    run_trial(spec, trials[0][0], trials[0][1])
+    each_s = time.perf_counter() - started
+    estimate_s = each_s * len(trials) / (1 if scheduler else min(workers, len(trials)))
+    if note is not None and estimate_s > LONG_SWEEP_S:
+        where = "on the cluster" if scheduler else f"on {min(workers, len(trials))} worker(s)"
+        note(f"sweeping {len(trials):,} trials {where}: about {_duration_text(estimate_s)} "
+             f"(one trial took {each_s:.2f} s here); Ctrl-C stops it")
+    rows = parallel_map(_run_chunk, spec, trials, workers=workers, scheduler=scheduler, progress=progress)
     return sorted(rows, key=lambda row: (row.freq_hz, row.amp_deg))
+
+
+def _duration_text(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"

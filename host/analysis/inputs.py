@@ -44,10 +44,23 @@ def trial_from_csv(path: Path) -> TrialData:
             rows = list(reader)
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a readable CSV ({exc})") from None
-    try:
-        columns = {name: np.array([float(row[name]) for row in rows]) for name in names if name}
-    except (TypeError, ValueError):
-        raise InputError(f"{path}: every value must be a number") from None
+    columns = {name: np.empty(len(rows)) for name in names if name}
+    for number, row in enumerate(rows, start=2):  # line 1 is the header
+        for name, column in columns.items():
+            try:
+                value = float(row[name])
+            except (TypeError, ValueError):
+                raise InputError(f"{path}: line {number}: {name} '{row[name]}' is not a number") from None
+            if not math.isfinite(value):
+                raise InputError(f"{path}: line {number}: {name} is {row[name]}; every value must be finite")
+            column[number - 2] = value
+    if len(rows) < 2:
+        raise InputError(f"{path}: the CSV needs at least two rows of samples")
+    steps = np.diff(columns["t"])
+    if not np.all(steps > 0):
+        bad = int(np.argmax(steps <= 0)) + 3
+        raise InputError(f"{path}: line {bad}: t must increase from row to row (it goes from "
+                         f"{columns['t'][bad - 3]:g} to {columns['t'][bad - 2]:g} s)")
     rear = columns.get("wheel_rear")
     return TrialData(columns["t"], columns["wheel_fl"], columns["wheel_fr"], columns["joint"], rear)
 
