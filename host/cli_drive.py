@@ -80,16 +80,16 @@ def cmd_drive(args) -> int:
             values = client.get()
             return _emit(args, {"params": values}, "\n".join(f"{k:22s} {v}" for k, v in values.items()), session)
         if action == "set":
-            result = {}
+            pairs = []
             for item in args.assignments:
                 name, sep, text = item.partition("=")
                 if not sep:
                     raise InputError(f"drive set expects NAME=VALUE, got '{item}'")
                 try:
-                    value = float(text)
+                    pairs.append((name.strip(), float(text)))
                 except ValueError:
                     raise InputError(f"drive set {name}: '{text}' is not a number") from None
-                result.update(client.set(name, value))
+            result = client.set_all(pairs)  # all or nothing
             if args.save:
                 client.save()
             return _emit(args, {"set": result, "saved": args.save},

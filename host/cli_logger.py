@@ -73,9 +73,7 @@ def cmd_logger(args) -> int:
             values = client.get()
             return _emit(args, {"params": values}, "\n".join(f"{k:22s} {v}" for k, v in values.items()), session)
         if action == "set":
-            result = {}
-            for name, value in _assignments(args.assignments):
-                result.update(client.set(name, value))
+            result = client.set_all(_assignments(args.assignments))  # all or nothing
             if args.save:
                 client.save()
             return _emit(args, {"set": result, "saved": args.save}, _pairs(result) + (" (saved)" if args.save else ""),

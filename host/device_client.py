@@ -135,17 +135,48 @@ class DeviceClient:
         """One parameter, or all of them."""
         return dict(self.request("get", *([name] if name else [])).fields)
 
-    def set(self, name: str, value: float) -> dict:
-        """Set one parameter, checked against the spec first so a bad value never reaches the board."""
+    def _checked(self, name: str, value: float) -> float | int:
+        """The value as the board would store it; the board's error class (unknown name, bad value) otherwise."""
         param = self.codec.params.get(name)
         if param is None:
             raise self.error_class(f"unknown {self.board} parameter '{name}' (known: {', '.join(self.codec.params)})",
                                    error="UNKNOWN_PARAM")
         try:
-            checked = param.check(value)
+            return param.check(value)
         except ProtocolError as exc:
             raise self.error_class(str(exc), error=exc.error) from None
-        return dict(self.request("set", name, checked).fields)
+
+    def set(self, name: str, value: float) -> dict:
+        """Set one parameter, checked against the spec first so a bad value never reaches the board."""
+        return dict(self.request("set", name, self._checked(name, value)).fields)
+
+    def set_all(self, values: list[tuple[str, float]]) -> dict:
+        """Set several parameters, all or none: every name and value is checked against the spec before anything is
+        sent; if the board still refuses one, the ones already set get their old values back (read first) and the
+        error says so. Returns what the board reported for each."""
+        names = [name for name, _ in values]
+        twice = sorted({name for name in names if names.count(name) > 1})
+        if twice:
+            raise self.error_class(f"{', '.join(twice)} given more than once", error="BAD_ARG")
+        checked = [(name, self._checked(name, value)) for name, value in values]
+        before = self.get()
+        done: list[str] = []
+        result: dict = {}
+        try:
+            for name, value in checked:
+                result.update(self.request("set", name, value).fields)
+                done.append(name)
+        except (ProtocolError, TransportError) as exc:
+            failed_back = []
+            for name in reversed(done):
+                try:
+                    self.request("set", name, self._checked(name, float(before[name])))
+                except (ProtocolError, TransportError):
+                    failed_back.append(name)
+            undo = (f"; putting back {', '.join(failed_back)} failed too: check `landfish {self.board} params`"
+                    if failed_back else "; nothing was changed")
+            raise self.error_class(f"{exc}{undo}", error=getattr(exc, "error", None)) from None
+        return result
 
     def save(self) -> None:
         """Keep the parameters in EEPROM."""

@@ -232,12 +232,10 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
             if rtc_epoch_s is None:
                 rtc_epoch_s = VIRTUAL_RTC_EPOCH_S if boards.rig is not None else int(dt.datetime.now(dt.UTC).timestamp())
             logger.rtc(rtc_epoch_s)
-            for name, value in (("amp_deg", spec.amp_deg), ("freq_hz", spec.freq_hz), ("beta_rad", spec.beta_rad),
-                                ("wheel_counts_per_rev", params.wheel_counts_per_rev),
-                                ("wheel_diameter_m", params.wheel_diameter), ("track_width_m", params.track_width)):
-                logger.set(name, value)
-            for name, value in (("amp_deg", spec.amp_deg), ("freq_hz", spec.freq_hz), ("beta_rad", spec.beta_rad)):
-                drive.set(name, value)
+            logger.set_all([("amp_deg", spec.amp_deg), ("freq_hz", spec.freq_hz), ("beta_rad", spec.beta_rad),
+                            ("wheel_counts_per_rev", params.wheel_counts_per_rev),
+                            ("wheel_diameter_m", params.wheel_diameter), ("track_width_m", params.track_width)])
+            drive.set_all([("amp_deg", spec.amp_deg), ("freq_hz", spec.freq_hz), ("beta_rad", spec.beta_rad)])
             stage = "calibrating the drive"
             report(stage, 0.0)
             drive.calibrate()
