@@ -321,8 +321,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"landfish: error: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except OSError as exc:
-        where = f" {exc.filename}" if exc.filename else ""
-        print(f"landfish: error:{where}: {exc.strerror or exc}", file=sys.stderr)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"landfish: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt as exc:
         print("landfish: interrupted", file=sys.stderr)

@@ -41,8 +41,12 @@ def atomic_output(path: str | Path) -> Iterator[str]:
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
+    except BaseException as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename in (tmp, str(tmp)):
+            # The user named path, not our temporary file: say what could not be written.
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
         raise
 
 

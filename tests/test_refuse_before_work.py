@@ -59,3 +59,12 @@ def test_a_long_sweep_says_how_long_before_it_starts(monkeypatch):
                      progress=False, note=notes.append)
     assert len(rows) == 2 and len(notes) == 1
     assert notes[0].startswith("sweeping 2 trials on 1 worker(s): about ") and "one trial took" in notes[0]
+
+
+def test_an_out_path_that_cannot_be_written_is_named_as_the_user_gave_it(cli, tmp_path):
+    folder = tmp_path / "grid.csv"
+    folder.mkdir()  # --out names a folder: the table cannot take its place
+    line = cli.refused("sweep", "--freqs", "1", "--amps-deg", "20", "--duration", "20", "--window", "5", "15",
+                       "--out", folder, needle=f"landfish: error: {folder}: Is a directory", code=1)
+    assert ".grid.csv." not in line and "::" not in line  # no temporary file's name, no empty field
+    assert list(tmp_path.iterdir()) == [folder] and not list(folder.iterdir())  # and nothing left behind
