@@ -7,7 +7,16 @@ from pathlib import Path
 
 import pytest
 
+from hil_sim.emu.chip import NO_EMULATOR_ENV
 from hil_sim.params import load_params
+
+
+@pytest.fixture(autouse=True)
+def _emulator_only_when_marked(request, monkeypatch):
+    """A test that runs firmware in the emulator must say so (@pytest.mark.emu), so `-m "not emu"` is a true subset
+    for machines without simavr: unmarked, the emulator is switched off for it and its subprocesses."""
+    if request.node.get_closest_marker("emu") is None:
+        monkeypatch.setenv(NO_EMULATOR_ENV, "1")
 
 
 @pytest.fixture(scope="session")

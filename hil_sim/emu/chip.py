@@ -2,6 +2,7 @@
 
 import ctypes
 import functools
+import os
 from pathlib import Path
 from typing import NamedTuple
 
@@ -11,6 +12,7 @@ from hil_sim.emu.build import build_bridge
 from hil_sim.emu.errors import EmulatorError
 
 BRIDGE_API_VERSION = 6
+NO_EMULATOR_ENV = "LANDFISH_NO_EMULATOR"  # set: no chip can be made (the test suite sets it for tests not marked emu)
 STATE_NAMES = {0: "limbo", 1: "stopped", 2: "running", 3: "sleeping", 4: "step", 5: "step_done", 6: "done", 7: "crashed"}
 
 _u8p = ctypes.POINTER(ctypes.c_uint8)
@@ -175,6 +177,9 @@ class Chip:
     """
 
     def __init__(self, mcu: str, freq_hz: int, elf_path, log_level: int = 2):
+        if os.environ.get(NO_EMULATOR_ENV):
+            raise EmulatorError(f"the AVR emulator is switched off here ({NO_EMULATOR_ENV} is set): this needs a "
+                                "virtual board")
         self._lib = load_bridge()
         self.mcu = mcu
         self.freq_hz = int(freq_hz)
