@@ -3,38 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from hil_sim.errors import ParameterError
+from hil_sim.settings import SettingsTable, number, whole
 
 DEFAULT_PARAMS_PATH = Path(__file__).with_name("reference_rig.toml")
-
-# name -> (unit, rule); rule is "positive", "nonnegative" or "count" (a positive integer).
-PARAM_SPECS: dict[str, tuple[str, str]] = {
-    "m1": ("kg", "positive"),
-    "m2": ("kg", "positive"),
-    "l1": ("m", "positive"),
-    "l2": ("m", "positive"),
-    "I1": ("kg m^2", "positive"),
-    "I2": ("kg m^2", "positive"),
-    "g": ("m/s^2", "positive"),
-    "Cd1": ("kg/m", "nonnegative"),
-    "Cd2": ("kg/m", "nonnegative"),
-    "mu_k": ("-", "nonnegative"),
-    "eps_v": ("m/s", "positive"),
-    "c1": ("N s/m", "nonnegative"),
-    "c2": ("N s/m", "nonnegative"),
-    "k1": ("N m/rad", "nonnegative"),
-    "wheel_diameter": ("m", "positive"),
-    "wheel_counts_per_rev": ("counts", "count"),
-    "track_width": ("m", "positive"),
-    "gear_motor_teeth": ("teeth", "count"),
-    "gear_tail_teeth": ("teeth", "count"),
-}
 
 # The order of the parameter vector `p` that the generated right-hand sides read.
 MODEL_PARAM_ORDER = ("m1", "m2", "l1", "l2", "I1", "I2", "g", "Cd1", "Cd2", "mu_k", "eps_v", "c1", "c2", "k1")
@@ -42,27 +19,27 @@ MODEL_PARAM_ORDER = ("m1", "m2", "l1", "l2", "I1", "I2", "g", "Cd1", "Cd2", "mu_
 
 @dataclasses.dataclass(frozen=True)
 class Params:
-    """All rig constants in SI units; see reference_rig.toml for their meaning."""
+    """All rig constants in SI units, declared with their units and ranges; reference_rig.toml gives their values."""
 
-    m1: float
-    m2: float
-    l1: float
-    l2: float
-    I1: float
-    I2: float
-    g: float
-    Cd1: float
-    Cd2: float
-    mu_k: float
-    eps_v: float
-    c1: float
-    c2: float
-    k1: float
-    wheel_diameter: float
-    wheel_counts_per_rev: int
-    track_width: float
-    gear_motor_teeth: int
-    gear_tail_teeth: int
+    m1: float = number(unit="kg", gt=0, doc="head mass")
+    m2: float = number(unit="kg", gt=0, doc="tail mass")
+    l1: float = number(unit="m", gt=0, doc="head centre of mass to the joint")
+    l2: float = number(unit="m", gt=0, doc="tail centre of mass to the joint")
+    I1: float = number(unit="kg m^2", gt=0, doc="head yaw inertia")
+    I2: float = number(unit="kg m^2", gt=0, doc="tail yaw inertia")
+    g: float = number(unit="m/s^2", gt=0, doc="gravity")
+    Cd1: float = number(unit="kg/m", ge=0, doc="quadratic drag on the head")
+    Cd2: float = number(unit="kg/m", ge=0, doc="quadratic drag on the tail")
+    mu_k: float = number(unit="-", ge=0, doc="rolling (Coulomb) resistance coefficient")
+    eps_v: float = number(unit="m/s", gt=0, doc="velocity scale of the smoothed sign in the Coulomb term")
+    c1: float = number(unit="N s/m", ge=0, doc="viscous rolling loss of the head's wheels")
+    c2: float = number(unit="N s/m", ge=0, doc="viscous rolling loss of the tail's wheel")
+    k1: float = number(unit="N m/rad", ge=0, doc="torsional spring pulling the head heading to 0")
+    wheel_diameter: float = number(unit="m", gt=0, doc="wheel diameter")
+    wheel_counts_per_rev: int = whole(unit="counts", ge=1, doc="encoder counts per wheel revolution (4x)")
+    track_width: float = number(unit="m", gt=0, doc="distance between the two front wheels")
+    gear_motor_teeth: int = whole(unit="teeth", ge=1, doc="teeth on the gearmotor's output gear")
+    gear_tail_teeth: int = whole(unit="teeth", ge=1, doc="teeth on the tail's gear")
 
     @property
     def gear_ratio(self) -> float:
@@ -85,25 +62,13 @@ class Params:
         return Params(**merged)
 
 
+# Every parameter's unit and range (the defaults are hil_sim/reference_rig.toml's).
+PARAM_SPECS = SettingsTable.of("parameter", Params)
+
+
 def _checked(name: str, value: object, source: str) -> float | int:
-    """Validate one parameter value against its spec; return it as float (or int for counts)."""
-    if name not in PARAM_SPECS:
-        known = ", ".join(PARAM_SPECS)
-        raise ParameterError(f"unknown parameter '{name}' in {source} (known: {known})")
-    unit, rule = PARAM_SPECS[name]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"parameter '{name}' in {source} must be a number, not {value!r}")
-    if not math.isfinite(value):
-        raise ParameterError(f"parameter '{name}' in {source} must be finite, not {value!r}")
-    if rule == "count":
-        if value != int(value) or value < 1:
-            raise ParameterError(f"parameter '{name}' in {source} must be a positive whole number, not {value!r}")
-        return int(value)
-    if rule == "positive" and value <= 0:
-        raise ParameterError(f"parameter '{name}' in {source} must be > 0 {unit}, not {value!r}")
-    if rule == "nonnegative" and value < 0:
-        raise ParameterError(f"parameter '{name}' in {source} must be >= 0 {unit}, not {value!r}")
-    return float(value)
+    """Validate one parameter value against its declaration; return it as float (or int for counts)."""
+    return PARAM_SPECS.check(name, value, source)
 
 
 def _read_toml(path: Path) -> dict[str, object]:

@@ -90,7 +90,7 @@ def test_rig_options_are_checked():
     o = LoggerRigOptions().with_overrides({"imu_absent": "tail", "card_full": 5000.0, "serial_drop_rate": 1e-4})
     assert o.imu_absent == "tail" and o.card_full == 5000 and o.serial_faulty
     for values, needle in (({"warp": 1}, "unknown logger rig setting"), ({"imu_absent": "nose"}, "head, tail or both"),
-                           ({"serial_corrupt_rate": 2.0}, "probability"), ({"power_cut_at_s": -1.0}, "time >= 0"),
+                           ({"serial_corrupt_rate": 2.0}, r"within \[0, 1\) per byte"), ({"power_cut_at_s": -1.0}, ">= 0 s"),
                            ({"card_mb": 0.5}, "whole number")):
         with pytest.raises(ParameterError, match=needle):
             LoggerRigOptions().with_overrides(values)

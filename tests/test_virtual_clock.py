@@ -120,7 +120,7 @@ def test_one_seed_sets_every_random_source_and_a_source_s_own_seed_wins():
     assert set(three) == {"perturb_seed", "imu_seed", "serial_seed"} and len(set(three.values())) == 3
     assert three != default and three == LandfishRigSettings.from_overrides({"seed": 3.0}).seeds()
     assert LandfishRigSettings.from_overrides({"seed": 3, "imu_seed": 99}).seeds()["imu_seed"] == 99
-    with pytest.raises(ParameterError, match="seed must be a whole number"):
+    with pytest.raises(ParameterError, match="'seed' must be a whole number"):
         LandfishRigSettings.from_overrides({"seed": -1})
 
 

@@ -61,22 +61,10 @@ from hil_sim.plant.driver import (
 )
 from hil_sim.plant.encoder import EdgeBuffer, EncoderEdge, angle_counts, count_levels
 from hil_sim.plant.gearmotor import POLOLU_4753, friction_nm, mesh_factor
+from hil_sim.settings import SettingsTable, choice, flag, number
 
 LOADS = ("bench", "landfish")
 LANDFISH_STOP_LIMIT_DEG = 90.0  # the model's D = l1 cos phi + l2 must stay well away from 0
-
-# name -> rule for TailDriveParams; see with_overrides().
-_RULES = {
-    "load": "load", "supply_v": "nonnegative", "start_phi_deg": "finite",
-    "stop_pos_deg": "finite", "stop_neg_deg": "finite",
-    "stop_stiffness_nm_rad": "positive", "stop_damping_ratio": "nonnegative",
-    "coulomb_nm": "nonnegative", "friction_asymmetry": "asymmetry", "viscous_nms": "nonnegative",
-    "stiction_rad_s": "positive", "joint_damping_nms": "nonnegative",
-    "gearbox_efficiency": "efficiency", "rotor_inertia_kgm2": "nonnegative",
-    "current_limit_a": "positive", "cs_v_per_a": "positive", "ideal_bridge": "bool",
-    "encoder_disconnected": "bool", "motor_seized": "bool", "max_substep_s": "positive",
-}
-
 
 @dataclasses.dataclass(frozen=True)
 class TailDriveParams:
@@ -86,33 +74,36 @@ class TailDriveParams:
     forward (phi increasing) and coulomb_nm * (1 - friction_asymmetry) turning backward, smoothed
     over stiction_rad_s. joint_damping_nms acts at the tail joint. The motor constants come from
     the Pololu #4753 datasheet (gearmotor.py); supply_v is the battery feeding the VNH5019.
-    Values are validated on construction; a bad one raises ParameterError.
+    Values are checked on construction (TAIL_DRIVE_SETTINGS); a bad one raises ParameterError.
     """
 
-    load: str = "bench"
-    supply_v: float = 12.0
-    start_phi_deg: float = 0.0
-    stop_pos_deg: float = 40.0
-    stop_neg_deg: float = -40.0
-    stop_stiffness_nm_rad: float = 2.0e5
-    stop_damping_ratio: float = 0.5
-    coulomb_nm: float = gearmotor.DEFAULT_COULOMB_NM
-    friction_asymmetry: float = 0.0
-    viscous_nms: float = gearmotor.DEFAULT_VISCOUS_NMS
-    stiction_rad_s: float = gearmotor.DEFAULT_STICTION_RAD_S
-    joint_damping_nms: float = 1.0e-3
-    gearbox_efficiency: float = gearmotor.DEFAULT_GEARBOX_EFFICIENCY
-    rotor_inertia_kgm2: float = gearmotor.DEFAULT_ROTOR_INERTIA_KGM2
-    current_limit_a: float = VNH5019_MAX_CURRENT_A
-    cs_v_per_a: float = VNH5019_CS_V_PER_A
-    ideal_bridge: bool = False
-    encoder_disconnected: bool = False
-    motor_seized: bool = False
-    max_substep_s: float = 50e-6
+    load: str = choice("bench", LOADS, doc="what the tail drives: the bench (head fixed) or the landfish")
+    supply_v: float = number(12.0, "V", ge=0, doc="battery voltage at the VNH5019")
+    start_phi_deg: float = number(0.0, "deg", doc="tail angle at power-up, between the stops")
+    stop_pos_deg: float = number(40.0, "deg", doc="positive hard stop")
+    stop_neg_deg: float = number(-40.0, "deg", doc="negative hard stop")
+    stop_stiffness_nm_rad: float = number(2.0e5, "N m/rad", gt=0, doc="hard-stop contact stiffness")
+    stop_damping_ratio: float = number(0.5, "-", ge=0, doc="hard-stop contact damping ratio")
+    coulomb_nm: float = number(gearmotor.DEFAULT_COULOMB_NM, "N m", ge=0, doc="Coulomb friction at the motor shaft")
+    friction_asymmetry: float = number(0.0, "-", gt=-1, lt=1, doc="Coulomb friction forward is (1 + this) times, "
+                                                                  "backward (1 - this) times coulomb_nm")
+    viscous_nms: float = number(gearmotor.DEFAULT_VISCOUS_NMS, "N m s", ge=0, doc="viscous friction at the motor shaft")
+    stiction_rad_s: float = number(gearmotor.DEFAULT_STICTION_RAD_S, "rad/s", gt=0,
+                                   doc="motor speed over which the friction is smoothed")
+    joint_damping_nms: float = number(1.0e-3, "N m s", ge=0, doc="viscous damping at the tail joint")
+    gearbox_efficiency: float = number(gearmotor.DEFAULT_GEARBOX_EFFICIENCY, "-", gt=0, le=1,
+                                       doc="gearbox mesh efficiency")
+    rotor_inertia_kgm2: float = number(gearmotor.DEFAULT_ROTOR_INERTIA_KGM2, "kg m^2", ge=0,
+                                       doc="motor rotor inertia")
+    current_limit_a: float = number(VNH5019_MAX_CURRENT_A, "A", gt=0, doc="the driver's current limit")
+    cs_v_per_a: float = number(VNH5019_CS_V_PER_A, "V/A", gt=0, doc="the driver's current-sense gain")
+    ideal_bridge: bool = flag(False, doc="an ideal H-bridge (no driver losses)")
+    encoder_disconnected: bool = flag(False, doc="the motor encoder's wires are off (both held high)")
+    motor_seized: bool = flag(False, doc="the motor cannot turn")
+    max_substep_s: float = number(50e-6, "s", gt=0, doc="longest integration substep")
 
     def __post_init__(self):
-        for name, rule in _RULES.items():
-            object.__setattr__(self, name, _checked(name, getattr(self, name), rule))
+        TAIL_DRIVE_SETTINGS.check_fields(self)
         if not self.stop_neg_deg < self.stop_pos_deg:
             raise ParameterError(f"stop_neg_deg ({self.stop_neg_deg}) must be below stop_pos_deg "
                                  f"({self.stop_pos_deg}): the stop span must be positive")
@@ -127,33 +118,10 @@ class TailDriveParams:
 
     def with_overrides(self, values: Mapping[str, object]) -> TailDriveParams:
         """A copy with some values changed; unknown names and bad values raise ParameterError."""
-        unknown = sorted(set(values) - set(_RULES))
-        if unknown:
-            raise ParameterError(f"unknown tail drive parameter(s) {', '.join(unknown)} "
-                                 f"(known: {', '.join(_RULES)})")
-        return dataclasses.replace(self, **values)
+        return TAIL_DRIVE_SETTINGS.replace(self, values)
 
 
-def _checked(name: str, value: object, rule: str) -> object:
-    """One value checked against its rule, returned as bool, str or float."""
-    if rule == "load":
-        if value not in LOADS:
-            raise ParameterError(f"load must be one of {', '.join(LOADS)}, not {value!r}")
-        return value
-    if rule == "bool":
-        if isinstance(value, bool) or (isinstance(value, int) and value in (0, 1)):
-            return bool(value)
-        raise ParameterError(f"{name} must be true or false, not {value!r}")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ParameterError(f"{name} must be a finite number, not {value!r}")
-    value = float(value)
-    bad = {"positive": value <= 0, "nonnegative": value < 0, "asymmetry": not -1 < value < 1,
-           "efficiency": not 0 < value <= 1, "finite": False}[rule]
-    if bad:
-        need = {"positive": "> 0", "nonnegative": ">= 0", "asymmetry": "within (-1, 1)",
-                "efficiency": "within (0, 1]"}[rule]
-        raise ParameterError(f"{name} must be {need}, not {value!r}")
-    return value
+TAIL_DRIVE_SETTINGS = SettingsTable.of("tail drive parameter", TailDriveParams)
 
 
 class BodyState(NamedTuple):

@@ -32,11 +32,12 @@ from hil_sim.params import Params, load_params
 from hil_sim.plant.body_imu import BodyImus, SensorInputs, imu_unit_errors
 from hil_sim.plant.body_wheels import counts_per_metre
 from hil_sim.plant.ground import GroundPerturbations
-from hil_sim.plant.tail_drive import TailDriveOutput, TailDriveParams
+from hil_sim.plant.tail_drive import TAIL_DRIVE_SETTINGS, TailDriveOutput, TailDriveParams
 from hil_sim.plant.wheels import RolledWheels
 from hil_sim.rig.background import BackgroundRig
 from hil_sim.rig.drive_rig import F_CPU_HZ, DriveRig
-from hil_sim.rig.logger_rig import LoggerRig, LoggerRigOptions
+from hil_sim.rig.logger_rig import LOGGER_RIG_SETTINGS, LoggerRig, LoggerRigOptions
+from hil_sim.settings import Setting, SettingsTable, flag, number, whole
 
 STEP_S = 1e-3           # the logger's slice
 DRIVE_SLICES = 2        # drive slices per step (500 us each: half the drive's control period)
@@ -52,27 +53,20 @@ class LandfishRigOptions:
     perturb: ground perturbations on (seeded by perturb_seed): a random walk of the heading of
     heading_sigma_rad_s per square root of a second, and bumps (half-sine vertical pulses of bump_accel_m_s2,
     bump_rate_hz on average). imu_seed seeds the IMUs' per-unit bias, misalignment and noise; imu_errors off
-    makes them ideal.
+    makes them ideal. Checked on construction (LANDFISH_RIG_SETTINGS).
     """
 
-    perturb: bool = False
-    perturb_seed: int = 1
-    heading_sigma_rad_s: float = 0.01
-    bump_rate_hz: float = 0.5
-    bump_accel_m_s2: float = 1.5
-    imu_errors: bool = True
-    imu_seed: int = 7
+    perturb: bool = flag(False, doc="ground perturbations on: the heading's random walk and the bumps")
+    perturb_seed: int = whole(1, "", ge=0, doc="seed of the ground perturbations")
+    heading_sigma_rad_s: float = number(0.01, "rad/s^0.5", ge=0, doc="the heading's random walk, per square root "
+                                                                     "of a second")
+    bump_rate_hz: float = number(0.5, "Hz", ge=0, doc="mean rate of the bumps")
+    bump_accel_m_s2: float = number(1.5, "m/s^2", ge=0, doc="peak vertical acceleration of a bump")
+    imu_errors: bool = flag(True, doc="the IMUs have their per-unit bias, misalignment and noise (off: ideal)")
+    imu_seed: int = whole(7, "", ge=0, doc="seed of the IMUs' errors")
 
     def __post_init__(self):
-        for name in ("heading_sigma_rad_s", "bump_rate_hz", "bump_accel_m_s2"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ParameterError(f"{name} must be a number >= 0, not {value!r}")
-        for name in ("perturb_seed", "imu_seed"):
-            value = getattr(self, name)
-            if not (float(value) == int(value) and value >= 0):
-                raise ParameterError(f"{name} must be a whole number >= 0, not {value!r}")
-            object.__setattr__(self, name, int(value))
+        LANDFISH_RIG_SETTINGS.check_fields(self)
 
     def ground(self) -> GroundPerturbations | None:
         """The ground perturbations, or None when off."""
@@ -80,6 +74,19 @@ class LandfishRigOptions:
             return None
         return GroundPerturbations(self.perturb_seed, heading_rate_sigma_rad_s=self.heading_sigma_rad_s,
                                    bump_rate_hz=self.bump_rate_hz, bump_accel_m_s2=self.bump_accel_m_s2)
+
+
+LANDFISH_RIG_SETTINGS = SettingsTable.of("virtual landfish setting", LandfishRigOptions)
+SEED_SETTING = Setting("whole", low=0, name="seed", doc="seeds every random source at once, each its own stream "
+                                                       "(a source's own seed, given too, wins)")
+# The plant and logger names the landfish rig sets itself, which --rig-set cannot reach.
+RIG_SET_HIDDEN = {"plant": ("load",), "logger": ("slice_ms", "run_at_s", "run_off_s")}
+
+
+def rig_set_groups() -> tuple[tuple[str, SettingsTable, tuple[str, ...]], ...]:
+    """(group, its table, its names --rig-set cannot reach) for the three groups of a virtual landfish."""
+    return (("plant", TAIL_DRIVE_SETTINGS, RIG_SET_HIDDEN["plant"]),
+            ("logger", LOGGER_RIG_SETTINGS, RIG_SET_HIDDEN["logger"]), ("landfish", LANDFISH_RIG_SETTINGS, ()))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,29 +106,21 @@ class LandfishRigSettings:
         """
         values = dict(values)
         if "seed" in values:
-            seed = values.pop("seed")
-            if isinstance(seed, bool) or not isinstance(seed, (int, float)) or seed != int(seed) or seed < 0:
-                raise ParameterError(f"seed must be a whole number >= 0, not {seed!r}")
+            seed = SEED_SETTING.check(values.pop("seed"), LANDFISH_RIG_SETTINGS.what)
             for offset, name in enumerate(SEED_NAMES):
-                values.setdefault(name, int(seed) * len(SEED_NAMES) + offset)
-        groups = {"plant": {}, "logger": {}, "landfish": {}}
-        plant_names = {f.name for f in dataclasses.fields(TailDriveParams)} - {"load"}
-        logger_names = {f.name for f in dataclasses.fields(LoggerRigOptions)} - {"slice_ms", "run_at_s", "run_off_s"}
-        landfish_names = {f.name for f in dataclasses.fields(LandfishRigOptions)}
+                values.setdefault(name, seed * len(SEED_NAMES) + offset)
+        groups = rig_set_groups()
+        chosen: dict[str, dict[str, object]] = {group: {} for group, _, _ in groups}
         for name, value in values.items():
-            for group, names in (("plant", plant_names), ("logger", logger_names), ("landfish", landfish_names)):
-                if name in names:
-                    groups[group][name] = value
+            for group, table, hidden in groups:
+                if name in table and name not in hidden:
+                    chosen[group][name] = value
                     break
             else:
-                known = ", ".join(sorted(plant_names | logger_names | landfish_names | {"seed"}))
-                raise ParameterError(f"unknown virtual landfish setting '{name}' (known: {known})")
-        landfish = dict(groups["landfish"])
-        for name in ("perturb", "imu_errors"):
-            if name in landfish and not isinstance(landfish[name], bool):
-                raise ParameterError(f"{name} is true or false, not {landfish[name]!r}")
-        return cls(TailDriveParams(load="landfish").with_overrides(groups["plant"]),
-                   LoggerRigOptions().with_overrides(groups["logger"]), LandfishRigOptions(**landfish))
+                known = {n for _, table, hidden in groups for n in table if n not in hidden} | {SEED_SETTING.name}
+                raise ParameterError(f"unknown {LANDFISH_RIG_SETTINGS.what} '{name}' (known: {', '.join(sorted(known))})")
+        return cls(TailDriveParams(load="landfish").with_overrides(chosen["plant"]),
+                   LoggerRigOptions().with_overrides(chosen["logger"]), LandfishRigOptions(**chosen["landfish"]))
 
     def seeds(self) -> dict[str, int]:
         """Every random source's seed: with the settings, all a virtual run takes that is not its command line."""

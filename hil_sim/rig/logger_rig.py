@@ -39,6 +39,7 @@ from hil_sim.params import load_params
 from hil_sim.plant.body_imu import ImuInputs, SensorInputs  # defined beside BodyImus; re-exported here
 from hil_sim.plant.wheels import SpeedProfile, WheelEncoder, WheelSet
 from hil_sim.rig.background import BackgroundRig
+from hil_sim.settings import SettingsTable, choice, flag, number, text, whole
 
 F_CPU_HZ = 16_000_000
 DEFAULT_SLICE_S = 1e-3
@@ -127,17 +128,10 @@ def card_layout(image: str | Path) -> CardLayout:
 
 # ---- options for --rig-set
 
-_RULES = {
-    "card_mb": "count", "card_cluster_kib": "count0", "card_image": "path", "card_busy_us": "nonnegative",
-    "card_removed_at_s": "time", "card_reinserted_at_s": "time", "card_full": "block",
-    "write_error_at_s": "time", "power_cut_at_s": "time", "power_restore_at_s": "time",
-    "imu_absent": "imu", "joint_absent": "bool", "rtc_absent": "bool", "rtc_unix_s": "nonnegative",
-    "serial_corrupt_rate": "rate", "serial_drop_rate": "rate", "serial_seed": "count0",
-    "serial_faults": "direction", "run_at_s": "time", "run_off_s": "time",
-    "wheel_fl_rad_s": "finite", "wheel_fr_rad_s": "finite", "wheel_r_rad_s": "finite",
-    "joint_amp_deg": "finite", "joint_freq_hz": "nonnegative", "joint_offset_deg": "finite",
-    "slice_ms": "positive", "wheel_counters": "counters",
-}
+INF = math.inf
+IMU_ABSENT = ("", "head", "tail", "both")
+SERIAL_DIRECTIONS = ("to_host", "to_logger", "both")
+WHEEL_COUNTERS = ("ls7366r", "none")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,100 +143,52 @@ class LoggerRigOptions:
     per byte, in the directions serial_faults names ("to_host", "to_logger" or "both"). card_image: keep the
     card in this file (made if missing, reused if present), so the card outlives one command. wheel_counters:
     "ls7366r" puts the three wheel encoders on LS7366R counters (SPI, docs/wiring.md), "none" on port K, where
-    the firmware decodes them in its pin-change interrupt.
+    the firmware decodes them in its pin-change interrupt. Checked on construction (LOGGER_RIG_SETTINGS).
     """
 
-    card_mb: int = 64
-    card_cluster_kib: int = 0
-    card_image: str = ""
-    card_busy_us: float = 250.0
-    card_removed_at_s: float = math.inf
-    card_reinserted_at_s: float = math.inf
-    card_full: int = -1
-    write_error_at_s: float = math.inf
-    power_cut_at_s: float = math.inf
-    power_restore_at_s: float = math.inf
-    imu_absent: str = ""
-    joint_absent: bool = False
-    rtc_absent: bool = False
-    rtc_unix_s: float = 0.0
-    serial_corrupt_rate: float = 0.0
-    serial_drop_rate: float = 0.0
-    serial_seed: int = 1
-    serial_faults: str = "both"
-    run_at_s: float = math.inf
-    run_off_s: float = math.inf
-    wheel_fl_rad_s: float = 0.0
-    wheel_fr_rad_s: float = 0.0
-    wheel_r_rad_s: float = 0.0
-    joint_amp_deg: float = 25.0
-    joint_freq_hz: float = 1.5
-    joint_offset_deg: float = 0.0
-    slice_ms: float = 1.0
-    wheel_counters: str = "ls7366r"
+    card_mb: int = whole(64, "MiB", ge=1, doc="size of a new card image")
+    card_cluster_kib: int = whole(0, "KiB", ge=0, doc="cluster size of a new card image (0: mkfs.fat's choice)")
+    card_image: str = text("", doc="keep the card in this file (made if missing), so it outlives one command")
+    card_busy_us: float = number(250.0, "us", ge=0, doc="how long the card is busy after each block written")
+    card_removed_at_s: float = number(INF, "s", ge=0, never=INF, doc="the card is pulled out")
+    card_reinserted_at_s: float = number(INF, "s", ge=0, never=INF, doc="the card is put back")
+    card_full: int = whole(-1, "blocks", ge=0, never=-1, doc="the card refuses writes at and beyond this block")
+    write_error_at_s: float = number(INF, "s", ge=0, never=INF, doc="the card starts failing writes")
+    power_cut_at_s: float = number(INF, "s", ge=0, never=INF, doc="the logger loses power")
+    power_restore_at_s: float = number(INF, "s", ge=0, never=INF, doc="power comes back (the chip resets)")
+    imu_absent: str = choice("", IMU_ABSENT, doc="that LSM9DS1 does not answer")
+    joint_absent: bool = flag(False, doc="the AS5600 joint encoder does not answer")
+    rtc_absent: bool = flag(False, doc="the PCF8523 RTC does not answer")
+    rtc_unix_s: float = number(0.0, "s", ge=0, doc="the RTC's time at power-up (0: stopped, never set)")
+    serial_corrupt_rate: float = number(0.0, "per byte", ge=0, lt=1, doc="probability a byte has one bit flipped")
+    serial_drop_rate: float = number(0.0, "per byte", ge=0, lt=1, doc="probability a byte is lost")
+    serial_seed: int = whole(1, "", ge=0, doc="seed of the serial faults")
+    serial_faults: str = choice("both", SERIAL_DIRECTIONS, doc="which directions the serial faults hit")
+    run_at_s: float = number(INF, "s", ge=0, never=INF, doc="the RUN line goes high")
+    run_off_s: float = number(INF, "s", ge=0, never=INF, doc="the RUN line goes low")
+    wheel_fl_rad_s: float = number(0.0, "rad/s", doc="front-left wheel speed")
+    wheel_fr_rad_s: float = number(0.0, "rad/s", doc="front-right wheel speed")
+    wheel_r_rad_s: float = number(0.0, "rad/s", doc="rear wheel speed")
+    joint_amp_deg: float = number(25.0, "deg", doc="amplitude of the tail's wag the sensors see")
+    joint_freq_hz: float = number(1.5, "Hz", ge=0, doc="frequency of that wag")
+    joint_offset_deg: float = number(0.0, "deg", doc="offset of that wag")
+    slice_ms: float = number(1.0, "ms", gt=0, doc="emulated time the chip runs between the rig's updates")
+    wheel_counters: str = choice("ls7366r", WHEEL_COUNTERS, doc="ls7366r: the wheels on LS7366R counters; "
+                                                                "none: on port K")
 
     def __post_init__(self):
-        for name, rule in _RULES.items():
-            object.__setattr__(self, name, _checked(name, getattr(self, name), rule))
+        LOGGER_RIG_SETTINGS.check_fields(self)
 
     def with_overrides(self, values: Mapping[str, object]) -> LoggerRigOptions:
         """A copy with some values changed; unknown names and bad values raise ParameterError."""
-        unknown = sorted(set(values) - set(_RULES))
-        if unknown:
-            raise ParameterError(f"unknown logger rig setting(s) {', '.join(unknown)} (known: {', '.join(_RULES)})")
-        return dataclasses.replace(self, **values)
+        return LOGGER_RIG_SETTINGS.replace(self, values)
 
     @property
     def serial_faulty(self) -> bool:
         return self.serial_corrupt_rate > 0 or self.serial_drop_rate > 0
 
 
-def _checked(name: str, value: object, rule: str) -> object:
-    """One option checked against its rule."""
-    def bad(expected: str):
-        return ParameterError(f"logger rig setting {name} must be {expected}, not {value!r}")
-
-    if rule == "bool":
-        if isinstance(value, bool) or value in (0, 1):
-            return bool(value)
-        raise bad("true or false")
-    if rule == "path":
-        return str(value)
-    if rule == "imu":
-        if value in ("", "head", "tail", "both"):
-            return value
-        raise bad("head, tail or both")
-    if rule == "counters":
-        if value in ("ls7366r", "none"):
-            return value
-        raise bad("ls7366r or none")
-    if rule == "direction":
-        if value in ("to_host", "to_logger", "both"):
-            return value
-        raise bad("to_host, to_logger or both")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise bad("a number")
-    number = float(value)
-    if math.isnan(number):
-        raise bad("a number")
-    if rule == "time":
-        if number < 0:
-            raise bad("a time >= 0 s (leave it out for never)")
-        return number
-    if rule in ("count", "count0", "block"):
-        if not number.is_integer() or number < {"count": 1, "count0": 0, "block": -1}[rule] or math.isinf(number):
-            raise bad("a whole number" + (" >= 1" if rule == "count" else ""))
-        return int(number)
-    if not math.isfinite(number):
-        raise bad("finite")
-    if rule == "rate":
-        if not 0 <= number < 1:
-            raise bad("a probability per byte in [0, 1)")
-    elif rule == "positive" and number <= 0:
-        raise bad("> 0")
-    elif rule == "nonnegative" and number < 0:
-        raise bad(">= 0")
-    return number
+LOGGER_RIG_SETTINGS = SettingsTable.of("logger rig setting", LoggerRigOptions)
 
 
 # ---- sensors
