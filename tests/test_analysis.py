@@ -1,6 +1,8 @@
 """Trial analysis on data made from known model runs: odometry, detrending, steady state, phi fits."""
 
+import inspect
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,7 @@ from hil_sim.params import load_params
 from hil_sim.plant.body_wheels import encoder_counts, wheel_distances
 from host.analysis.odometry import head_pose, odometry
 from host.analysis.phi import estimate_frequency, fit_phi
-from host.analysis.trial import TrialData, analyze_trial
+from host.analysis.trial import DEFAULT_RAMP_S, TrialData, analyze_trial
 from host.analysis.window import detrend
 
 PARAMS = load_params()
@@ -153,3 +155,9 @@ def test_a_logs_wheel_signs_turn_its_counts_into_forward_rolling():
     n = data.t_s.size
     assert np.array_equal(data.wheel_fr_counts, -raw["wheel_fr_counts"][-n:])
     assert np.array_equal(data.wheel_fl_counts, raw["wheel_fl_counts"][-n:])
+
+
+def test_the_commanded_model_run_ramps_in_as_the_drive_does():
+    spec = tomllib.loads((Path(__file__).resolve().parents[1] / "firmware" / "protocol" / "drive_protocol.toml").read_text())
+    ramp_s = next(p["default"] for p in spec["param"] if p["name"] == "ramp_s")
+    assert DEFAULT_RAMP_S == ramp_s == inspect.signature(analyze_trial).parameters["ramp_s"].default

@@ -21,8 +21,9 @@ from host.analysis.imu import ImuBias, ImuSamples, imu_biases
 from host.analysis.odometry import Odometry, odometry
 from host.analysis.phi import PhiFit, estimate_frequency, fit_phi
 from host.analysis.window import DEFAULT_WINDOW_S, Detrended, detrend, window_mask
+from host.protocol import SPEC
 
-DEFAULT_RAMP_S = 1.0          # the drive's amplitude ramp-in (ramp_s), used for the commanded model run
+DEFAULT_RAMP_S = SPEC.params["ramp_s"].default  # the drive's amplitude ramp-in, used for the commanded model run
 AMPLITUDE_SHORT_DEG = 1.0     # a realized amplitude this far below (or above) the commanded one is reported
 
 
