@@ -21,6 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tools/
 
+from hil_sim.board_pins import DRIVE_PINS  # noqa: E402
 from hil_sim.rig.drive_rig import F_CPU_HZ, DriveRig, find_drive_firmware  # noqa: E402
 from tools.firmware_size import BOARDS, sections  # noqa: E402
 
@@ -52,7 +53,7 @@ def main() -> int:
     rig.chip.uart_write(b"run\n")
     wait_for(rig, b"state RUNNING", 1.0)
     rig.step_to(rig.time_s + 1.5)  # past the ramp-in
-    rig.chip.trace_pin("D", 5, capacity=4 * int(args.seconds * CONTROL_HZ) + 16)
+    rig.chip.trace_pin(*DRIVE_PINS["BUSY"], capacity=4 * int(args.seconds * CONTROL_HZ) + 16)
     start_cycle = rig.chip.cycle
     wall, cpu = time.perf_counter(), time.process_time()
     rig.step_to(rig.time_s + args.seconds)
@@ -60,7 +61,7 @@ def main() -> int:
     end_cycle = rig.chip.cycle
     cycles, levels = rig.chip.read_trace()
     # Then 2 s more with a `status` request every 0.2 s: how late the ticks run behind the replies.
-    rig.chip.trace_pin("D", 5, capacity=4 * 2 * CONTROL_HZ + 16)
+    rig.chip.trace_pin(*DRIVE_PINS["BUSY"], capacity=4 * 2 * CONTROL_HZ + 16)
     for k in range(20):
         if k % 2 == 0:
             rig.chip.uart_write(b"status\n")

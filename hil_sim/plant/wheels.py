@@ -18,6 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hil_sim.board_pins import LOGGER_PINS, wheel_pins
 from hil_sim.errors import InputError
 from hil_sim.model.jit import njit
 from hil_sim.plant.encoder import CHANNEL_A, CHANNEL_B
@@ -218,10 +219,11 @@ class WheelEncoder:
 class WheelSet:
     """The three wheel encoders of the logger and their pins: [(port, pin A, pin B)] in WHEEL_NAMES order.
 
-    The reference logger's pins are port K: front left A=PK0 B=PK1, front right A=PK2 B=PK3, rear A=PK4 B=PK5.
+    The default pins are logger_hw.h's (port K on the reference logger: front left A=PK0 B=PK1, front right
+    A=PK2 B=PK3, rear A=PK4 B=PK5).
     """
 
-    PINS = (("K", 0, 1), ("K", 2, 3), ("K", 4, 5))
+    PINS = wheel_pins(LOGGER_PINS)
 
     def __init__(self, encoders: Sequence[WheelEncoder], pins: Sequence[tuple[str, int, int]] = PINS):
         if len(encoders) != len(pins):

@@ -1,10 +1,12 @@
 """The emulated tail drive: the real RedBoard ELF in simavr, in lock step with the gearmotor and tail plant.
 
-Each slice (default 250 us of emulated time) reads the driver inputs the firmware sets (OCR1A /
-ICR1 for the PWM duty, PD7/PB0 for INA/INB), advances the plant over the slice, queues the
-motor encoder's edges at the exact cycles they occur within it (PD2 = A, PD3 = B), then runs the
-chip to the slice's end. The plant never sees the future of the firmware: the duty is the one in
-force at the slice's start, and the firmware changes it at most once per 1 ms control tick.
+Each slice (default 500 us of emulated time) reads the driver inputs the firmware sets (OCR1A /
+ICR1 for the PWM duty, the INA/INB pins), advances the plant over the slice, queues the motor
+encoder's edges at the exact cycles they occur within it (on the ENC_A and ENC_B pins), then runs
+the chip to the slice's end. The pins are drive_hw.h's (hil_sim/board_pins.py): PD7/PB0 for
+INA/INB, PD2/PD3 for the encoder, PD4 for RUN on the reference rig. The plant never sees the
+future of the firmware: the duty is the one in force at the slice's start, and the firmware
+changes it at most once per 1 ms control tick.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil_sim.board_pins import DRIVE_PINS
 from hil_sim.emu import Chip
 from hil_sim.errors import LandfishError
 from hil_sim.params import Params
@@ -30,16 +33,14 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 FIRMWARE_ENV = "redboard_offline"
 
 # ATmega328P data-space addresses (datasheet, register summary).
-PORTB = 0x25
-PORTD = 0x2B
+PORT_REGISTERS = {"B": 0x25, "C": 0x28, "D": 0x2B}
 TCCR1A = 0x80
 ICR1L = 0x86
 OCR1AL = 0x88
 COM1A1 = 7
-PIN_INA = 7   # PD7
-PIN_INB = 0   # PB0
-PIN_RUN = 4   # PD4
-ADC_CURRENT_SENSE = 0  # A0: the VNH5019's CS output
+PIN_ENC_A, PIN_ENC_B, PIN_INA, PIN_INB, PIN_RUN = (DRIVE_PINS[n] for n in ("ENC_A", "ENC_B", "INA", "INB", "RUN"))
+INPUT_PORTS = sorted({pin.port for pin in (PIN_INA, PIN_INB, PIN_RUN)})
+ADC_CURRENT_SENSE = 0  # A0: the VNH5019's CS output (drive_hw.cpp's ADMUX channel)
 
 
 def find_drive_firmware() -> Path:
@@ -74,8 +75,8 @@ class DriveRig(BackgroundRig):
         self.slice_cycles = max(1, round(slice_s * F_CPU_HZ))
         self.last: TailDriveOutput | None = None
         a, b = self.plant.encoder_levels
-        self.chip.set_pin("D", 2, a)
-        self.chip.set_pin("D", 3, b)
+        self.chip.set_pin(*PIN_ENC_A, a)
+        self.chip.set_pin(*PIN_ENC_B, b)
         # (emulated s, true phi rad) after every slice, for comparing the firmware's view with the truth.
         self.history: collections.deque[tuple[float, float]] = collections.deque(maxlen=2_000_000)
         super().__init__()
@@ -88,8 +89,9 @@ class DriveRig(BackgroundRig):
         connected = read(TCCR1A) >> COM1A1 & 1
         compare = read(OCR1AL) | read(OCR1AL + 1) << 8
         duty = min(1.0, compare / (top + 1)) if connected and top > 0 else 0.0
-        port_d, port_b = read(PORTD), read(PORTB)
-        return DriveInputs(duty, bool(port_d >> PIN_INA & 1), bool(port_b >> PIN_INB & 1), bool(port_d >> PIN_RUN & 1))
+        ports = {port: read(PORT_REGISTERS[port]) for port in INPUT_PORTS}
+        ina, inb, run = (bool(ports[pin.port] >> pin.bit & 1) for pin in (PIN_INA, PIN_INB, PIN_RUN))
+        return DriveInputs(duty, ina, inb, run)
 
     def step(self) -> TailDriveOutput:
         """Advance one slice: plant first over the slice, then the chip through it with the edges."""
@@ -99,7 +101,7 @@ class DriveRig(BackgroundRig):
             out = self.plant.step(self.slice_cycles / F_CPU_HZ, drive.duty, drive.ina, drive.inb)
             for edge in out.edges:
                 cycle = start + max(1, round(edge.t_frac * self.slice_cycles))
-                self.chip.schedule_edge(cycle, "D", 2 if edge.channel == CHANNEL_A else 3, edge.level)
+                self.chip.schedule_edge(cycle, *(PIN_ENC_A if edge.channel == CHANNEL_A else PIN_ENC_B), edge.level)
             self.chip.set_adc_mv(ADC_CURRENT_SENSE, 1000.0 * out.cs_v)  # the VNH5019's CS output on A0
             self.chip.run_until(start + self.slice_cycles)
             self.last = out

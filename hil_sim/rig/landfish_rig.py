@@ -9,7 +9,8 @@ Each step (1 ms of emulated time, the logger's slice) runs:
    heading; the rolled distances become the three wheel encoders' edges at their exact cycles
    (RolledWheels: linear between the 500 us knots, the edges from a compiled kernel);
 3. the RUN line: the RedBoard's PD4 changes, traced at their exact cycles, are queued on the
-   Mega's PK6 at those same cycles (both chips count cycles from the same power-up);
+   Mega's PK6 at those same cycles (both chips count cycles from the same power-up; the pins are
+   the boards' headers', hil_sim/board_pins.py);
 4. the Mega logger for the same 1 ms (LoggerRig), its I2C parts fed with the plant's state at the
    slice's start: the joint angle (AS5600) and each body's specific force, angular rate and
    magnetic field (BodyImus; per-unit bias, noise and misalignment in the LSM9DS1 models).
@@ -27,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil_sim.board_pins import DRIVE_PINS
 from hil_sim.errors import ParameterError
 from hil_sim.params import Params, load_params
 from hil_sim.plant.body_imu import BodyImus, SensorInputs, imu_unit_errors
@@ -41,7 +43,7 @@ from hil_sim.settings import Setting, SettingsTable, flag, number, whole
 
 STEP_S = 1e-3           # the logger's slice
 DRIVE_SLICES = 2        # drive slices per step (500 us each: half the drive's control period)
-DRIVE_RUN_PIN = ("D", 4)
+DRIVE_RUN_PIN = DRIVE_PINS["RUN"]  # PD4, queued on the logger's RUN pin (PK6)
 SEED_NAMES = ("perturb_seed", "imu_seed", "serial_seed")  # every random source of a virtual landfish
 TRUTH_COLUMNS = ("t_s", "x_m", "y_m", "theta_rad", "u_m_s", "phi_rad", "phid_rad_s", "x2_m", "y2_m")
 

@@ -2,12 +2,13 @@
 
 Each slice (default 1 ms of emulated time) applies the faults that are due, queues the three wheel
 encoders' edges (port K: front left PK0/PK1, front right PK2/PK3, rear PK4/PK5) and the RUN line's
-(PK6) at the exact cycles they occur, gives the I2C sensors (AS5600 0x36, LSM9DS1 head 0x6B/0x1E and
-tail 0x6A/0x1C, PCF8523 0x68) their values for the slice, and runs the chip to the slice's end. The
+(PK6) at the exact cycles they occur, gives the I2C sensors (AS5600 0x36, LSM9DS1 head 0x6B/0x1E
+and tail 0x6A/0x1C, PCF8523 0x68) their values for the slice, and runs the chip to the slice's end. The
 SD card is the C model (hil_sim/emu/sd_card.c) on SPI with chip select PB4 (D10), over a FAT32
-image made with mkfs.fat, so tests can read the card with mtools and fsck.fat. UART0 (1,000,000
-baud) is a pseudo-terminal; with serial faults set, a relay in the rig thread carries the bytes
-between the UART and a pseudo-terminal of its own, flipping and dropping them with a seeded RNG.
+image made with mkfs.fat, so tests can read the card with mtools and fsck.fat. Every pin is
+logger_hw.h's (read by hil_sim/board_pins.py). UART0 (1,000,000 baud) is a pseudo-terminal; with
+serial faults set, a relay in the rig thread carries the bytes between the UART and a
+pseudo-terminal of its own, flipping and dropping them with a seeded RNG.
 
 Truth is kept in rig time (seconds since the rig was built): the counts the wheels really turned at
 any instant (analytic, from the wheel scripts) and what every sensor's registers held in each slice.
@@ -31,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil_sim.board_pins import LOGGER_PINS
 from hil_sim.emu import Chip
 from hil_sim.emu import sd_card_model as sd
 from hil_sim.emu.ls7366r_model import Ls7366rModel
@@ -45,10 +47,11 @@ F_CPU_HZ = 16_000_000
 DEFAULT_SLICE_S = 1e-3
 REPO_ROOT = Path(__file__).resolve().parents[2]
 FIRMWARE_ENV = "mega_offline"
-SD_CS = ("B", 4)    # D10 on the Adalogger shield
-COUNTER_CS = (("C", 0), ("C", 1), ("C", 2))  # D37, D36, D35: the LS7366R wheel counters, in WHEEL_NAMES order
-COUNTER_INDEX = ("C", 3)  # D34: INDEX/ of all three counters
-RUN_PIN = ("K", 6)  # A14: high while the drive's gait runs
+# The pins, from logger_hw.h (hil_sim/board_pins.py).
+SD_CS = LOGGER_PINS["SD_CS"]  # PB4, D10 on the Adalogger shield
+COUNTER_CS = tuple(LOGGER_PINS[f"CNT_{w}_CS"] for w in ("FL", "FR", "R"))  # PC0-PC2: the LS7366R counters, WHEEL_NAMES order
+COUNTER_INDEX = LOGGER_PINS["CNT_INDEX"]  # PC3, D34: INDEX/ of all three counters
+RUN_PIN = LOGGER_PINS["RUN"]  # PK6, A14: high while the drive's gait runs
 G0_M_S2 = 9.80665
 TWSR = 0xB9  # ATmega2560 TWI status register (data space)
 MAX_SENSOR_WAITS = 5  # slices a sensor update waits for the I2C bus to be idle before it happens anyway
@@ -538,7 +541,7 @@ class LoggerRig(BackgroundRig):
                 order = np.argsort(cycles, kind="stable")
                 cycles, pins, levels = cycles[order], pins[order], levels[order]
             if self.powered:
-                self.chip.schedule_edges(cycles - self._off_cycles, "K", pins, levels)
+                self.chip.schedule_edges(cycles - self._off_cycles, RUN_PIN.port, pins, levels)  # the wheels' port too
                 # A part's registers change only between I2C transactions, as the chips' own read latches do it
                 # (LSM9DS1 BDU, the AS5600's angle pairs, the PCF8523's frozen time): never in the middle of a read.
                 if self._twi_idle() or self._sensor_waits >= MAX_SENSOR_WAITS:
