@@ -33,7 +33,7 @@ from hil_sim.emu import Chip  # noqa: E402
 from hil_sim.plant.wheels import SpeedProfile, WheelEncoder, WheelSet  # noqa: E402
 from hil_sim.rig.drive_rig import F_CPU_HZ, DriveRig  # noqa: E402
 from hil_sim.rig.logger_rig import LoggerRig, LoggerRigOptions  # noqa: E402
-from host.logger_session import connect_rig  # noqa: E402
+from host.board_session import connect_logger  # noqa: E402
 
 # Vector numbers (avr-libc's <avr/iom328p.h>, <avr/iom2560.h>) of the interrupts the two firmwares use.
 DRIVE_VECTORS = {1: "INT0 (encoder)", 2: "INT1 (encoder)", 7: "TIMER2_COMPA (1 kHz tick)", 18: "USART_RX",
@@ -91,7 +91,7 @@ def bench_logger(edges_per_s: int, seconds: float, simavr: bool) -> None:
     rig = LoggerRig(LoggerRigOptions())
     if simavr:
         rig.chip.set_irq_timing(False)
-    with connect_rig(rig) as session:
+    with connect_logger(rig) as session:
         client = session.client
         for name, value in (("sample_hz", 200), ("imu_div", 1), ("file_mb", 2)):
             client.set(name, value)

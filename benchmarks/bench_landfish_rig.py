@@ -20,7 +20,9 @@ import time
 from pathlib import Path
 
 from hil_sim.params import load_params
-from host.trial import TrialSpec, run_trial, virtual_boards
+from host.board_session import VirtualRig, robot_on_rig
+from host.study import run_study, study_specs
+from host.trial import TrialSpec, run_trial, trial_runner
 
 
 def _timed(chip, totals: dict, key: str):
@@ -40,7 +42,7 @@ def _timed(chip, totals: dict, key: str):
 def measure_run(seconds: float) -> dict:
     """Emulated s per wall s during a logged gait, with the split between the chips and the rest."""
     params = load_params()
-    with virtual_boards({}, params) as boards:
+    with robot_on_rig(VirtualRig(), params) as boards:
         drive, logger, rig = boards.drive, boards.logger, boards.rig
         logger.zero()
         drive.calibrate()
@@ -69,7 +71,7 @@ def measure_trial(duration_s: float) -> float:
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         result = run_trial(TrialSpec(1.5, 25.0, duration_s=duration_s), Path(out),
-                           functools.partial(virtual_boards, {}, params), params)
+                           functools.partial(robot_on_rig, VirtualRig(), params), params)
         wall = time.perf_counter() - t0
     if result["status"] != "ok":
         raise SystemExit(f"the trial failed: {result['reason']}")
@@ -96,12 +98,7 @@ def main(argv=None) -> int:
     if args.trial:
         print(f"one 45 s virtual trial, end to end: {measure_trial(45.0):.1f} s wall")
     if args.study:
-        from host.cli_trial import trial_runner_from_args
-        from host.study import run_study, study_specs
-
-        ns = argparse.Namespace(rig="virtual", drive_port=None, logger_port=None, rig_sets=[], params=None,
-                                overrides=[], window=(15.0, 35.0))
-        runner = trial_runner_from_args(ns)
+        runner = trial_runner(None, None, "virtual", [], load_params(), (15.0, 35.0))
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
             result = run_study(study_specs(duration_s=args.study_duration), Path(out), runner)

@@ -36,8 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tools/
 
 from hil_sim.plant.wheels import SpeedProfile, WheelEncoder, WheelSet  # noqa: E402
 from hil_sim.rig.logger_rig import LoggerRig, LoggerRigOptions, make_card_image, mtools  # noqa: E402
+from host.board_session import connect_logger  # noqa: E402
 from host.logger_client import CHUNK_MAX as CODEC_CHUNK_MAX  # noqa: E402
-from host.logger_session import connect_rig  # noqa: E402
 from host.logs import parse_log  # noqa: E402
 from tools.logfmt_tool import sample_logs  # noqa: E402
 
@@ -66,7 +66,7 @@ def run_trial(wheels_from: Callable[[float], WheelSet], sample_hz: int, end_afte
     Returns (log, stop reply, rig, emulated s per wall s while logging, rig time of the RUN edge, CPU busy share
     while the wheels held their speed)."""
     rig = make_rig(options=LoggerRigOptions(wheel_counters=wheel_counters))
-    with connect_rig(rig) as session:
+    with connect_logger(rig) as session:
         client = session.client
         for name, value in (("sample_hz", sample_hz), ("imu_div", 1), ("file_mb", 2)):
             client.set(name, value)
@@ -188,7 +188,7 @@ def bench_download(tmp: Path, card_mb: int, cluster_kib: int) -> dict:
     image = make_card_image(tmp / "card.img", card_mb, {"LOG00001.BIN": data}, cluster_kib=cluster_kib)
     out = tmp / "out"
     marks = {}
-    with make_rig(image=image) as rig, connect_rig(rig) as session:
+    with make_rig(image=image) as rig, connect_logger(rig) as session:
         def progress(done: int, total: int) -> None:
             if "first_s" not in marks:  # before the first request goes out
                 marks["first_s"], marks["first_tx"] = rig.time_s, rig.chip.irq_counts(USART0_UDRE_VECTOR)

@@ -8,6 +8,7 @@ import math
 from collections.abc import Callable
 
 from host import protocol
+from host.analysis.phi import fit_phi
 from host.device_client import DeviceClient
 from host.protocol import Notice, ProtocolError, Telemetry
 from host.transport import SerialLine, TransportError
@@ -59,8 +60,6 @@ def gait_summary(samples: list[Telemetry], freq_hz: float, start_ms: int, end_ms
     behind), tracking_rms_deg the RMS of phi - phi_ref and shape_rms_deg the RMS of phi less its fitted sine (how
     far from a sine it is: flattened troughs show here). NaN values with fewer than 16 samples.
     """
-    from host.analysis.phi import fit_phi
-
     steady = [s for s in samples if start_ms <= s.t_ms <= end_ms]
     result = {"samples": len(steady), "realized_amp_deg": math.nan, "ref_amp_deg": math.nan,
               "phase_lag_deg": math.nan, "offset_deg": math.nan, "tracking_rms_deg": math.nan,

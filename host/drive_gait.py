@@ -6,15 +6,20 @@ the plant's truth: the tail's true amplitude and phase lag, and its nearest appr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
-from host.drive_client import DriveClient, gait_summary
-from host.drive_session import BOOT_WAIT_S
-from host.transport import RigLine
+from hil_sim.rig.drive_rig import DriveRig
+from host.analysis.phi import fit_phi
+from host.board_session import connect_drive
+from host.digest import run_digest
+from host.drive_client import DriveClient, RunRecord, gait_summary
+from host.protocol import Telemetry
 
 SETTLE_S = 3.0  # after the ramp-in, before the steady window (the amplitude loop takes a few periods)
+RUN_SETTLE_S = 1.0  # `landfish drive run`: its tracking figures start this long after the ramp-in
 
 
 def run_gait(client: DriveClient, duration_s: float, freq_hz: float | None = None, amp_deg: float | None = None,
@@ -39,6 +44,34 @@ def run_gait(client: DriveClient, duration_s: float, freq_hz: float | None = Non
     return result
 
 
+def measure_run(client: DriveClient, record: RunRecord, freq_hz: float, rig: DriveRig | None = None,
+                settle_s: float = RUN_SETTLE_S) -> dict:
+    """What `landfish drive run` reports of a finished run: the samples, the tracking error (phi - phi_ref, deg) over
+    the steady part (from ramp_s + settle_s after the start to the end), gait_summary there, the drive's status
+    after the run and, with a virtual rig, the true tracking error. digest: the telemetry and (virtual) the plant's
+    truth at the end (host.digest.run_digest); equal digests, equal runs."""
+    samples = record.telemetry
+    ramp_s = float(client.get("ramp_s")["ramp_s"])
+    start_ms, end_ms = record.start_ms + int(1000 * (ramp_s + settle_s)), record.end_ms
+    steady = [s for s in samples if start_ms <= s.t_ms <= end_ms]
+    errors = [s.phi_deg - s.phi_ref_deg for s in steady]
+    gait = gait_summary(samples, freq_hz, start_ms, end_ms)
+    result = {"samples": len(samples), "steady_samples": len(steady), "tracking_rms_deg": _rms(errors),
+              "tracking_max_deg": max((abs(e) for e in errors), default=math.nan), "motor_limit": record.motor_limit,
+              "realized_amp_deg": gait["realized_amp_deg"], "phase_lag_deg": gait["phase_lag_deg"], "gait": gait,
+              "status": client.status()}
+    arrays = {f"telemetry_{f.name}": np.array([getattr(s, f.name) for s in samples]) for f in dataclasses.fields(Telemetry)}
+    if rig is not None:
+        result["truth_tracking_rms_deg"] = _rms(rig.true_tracking_errors_deg([(s.t_ms, s.phi_ref_deg) for s in steady]))
+        arrays.update({f"truth_{k}": np.asarray(v) for k, v in rig.truth().items() if isinstance(v, (int, float))})
+    result["digest"] = run_digest(arrays=arrays)
+    return result
+
+
+def _rms(values: list[float]) -> float:
+    return math.sqrt(sum(v * v for v in values) / len(values)) if values else math.nan
+
+
 def true_gait(rig, record, freq_hz: float, window_ms: tuple[int, int]) -> dict:
     """The plant's view of a run: the true tail angle's fundamental and lag over the window, its nearest approach to a stop.
 
@@ -49,8 +82,6 @@ def true_gait(rig, record, freq_hz: float, window_ms: tuple[int, int]) -> dict:
     less the sine the run should reach (the motor limit's amplitude, no offset) at the tail's own phase: how far the
     motion is from that sine once the lag is taken out (flattened troughs, an offset or a short amplitude show here).
     """
-    from host.analysis.phi import fit_phi
-
     history = np.array(rig.history)
     t_s, phi_deg = history[:, 0], np.degrees(history[:, 1])
     params = rig.plant.params
@@ -81,10 +112,9 @@ def run_gait_virtual(rig, freq_hz: float, amp_deg: float, duration_s: float, set
 
     Returns run_gait's keys, truth included, plus the final status.
     """
-    client = DriveClient(RigLine(rig, rig.chip, "virtual drive", timeout_s=2.0))
-    client.wait_boot(BOOT_WAIT_S)
-    client.identify()
-    client.calibrate()
-    result = run_gait(client, duration_s, freq_hz, amp_deg, telemetry_hz=telemetry_hz, rig=rig, settle_s=settle_s)
-    result["status"] = client.status()
+    with connect_drive(rig) as session:
+        client = session.client
+        client.calibrate()
+        result = run_gait(client, duration_s, freq_hz, amp_deg, telemetry_hz=telemetry_hz, rig=rig, settle_s=settle_s)
+        result["status"] = client.status()
     return result

@@ -26,7 +26,7 @@ from host import protocol
 from host.device_client import TRANSPORT_ERRORS, DeviceClient
 from host.logs import LogFormatError, parse_log
 from host.logs.format import BLOCK_SIZE
-from host.protocol import ProtocolError, Reply
+from host.protocol import Identify, ProtocolError, Reply
 from host.transport import SerialLine, TransportError
 
 CODEC = protocol.LOGGER
@@ -37,6 +37,7 @@ CHUNK_MIN = 256           # the smallest chunk after repeated errors
 WINDOW = 3
 GROW_AFTER = 8            # clean chunks in a row before the chunk size doubles again
 MAX_SILENCES = 3          # reply timeouts in a row before a download gives up (the link is broken)
+RESET_WAIT_S = 3.0        # a real Mega's reset when its port opens: the bootloader, then the firmware's boot message
 LINK_BYTES_S = CODEC.spec.baud / 10  # 8N1
 # Commands that may run twice when a reply is lost: they change nothing, or set what they set again.
 # The wheel decoders, in the order of the log header's wheel_decoder number (the status reply's `wheels` names them),
@@ -196,6 +197,15 @@ class LoggerClient(DeviceClient):
 
     def __init__(self, line: SerialLine, reply_timeout_s: float = 2.0):
         super().__init__(line, CODEC, reply_timeout_s)
+
+    def identify_after_reset(self, boot_wait_s: float = RESET_WAIT_S) -> Identify:
+        """identify() on a port just opened: a real Mega resets then and ignores requests for about 1.5 s (its
+        bootloader), so on silence wait for its boot message and ask again."""
+        try:
+            return self.identify()
+        except TransportError:
+            self.wait_boot(boot_wait_s)
+            return self.identify()
 
     # ---- commands (identify, status, get, set, save: DeviceClient)
     def start(self, trial_id: str) -> dict:

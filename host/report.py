@@ -15,6 +15,7 @@ from hil_sim.errors import InputError
 from hil_sim.model.steady_state import DEFAULT_WINDOW_S
 from hil_sim.model.sweep import SweepSpec, run_trial, validate_grid
 from hil_sim.params import Params, load_params
+from host.analysis.trial import DEFAULT_RAMP_S
 from host.study import StudyResult, TrialOutcome, load_study, number
 from host.tables import atomic_output
 from host.trial_status import MARKS
@@ -75,8 +76,6 @@ def model_grid(study: StudyResult, params: Params, window_s: tuple[float, float]
                ramp_s: float | None = None) -> ModelGrid:
     """The model run like every trial of the study (its frequency, amplitude, phase and duration, the drive's
     amplitude ramp, the trials' window), over the study's whole frequency x amplitude grid."""
-    from host.analysis.trial import DEFAULT_RAMP_S
-
     window = trial_window_s(study) if window_s is None else window_s
     ramp = DEFAULT_RAMP_S if ramp_s is None else ramp_s
     freqs, amps = _grid_axes(study)
@@ -499,7 +498,7 @@ def _params_for(study: StudyResult, params: Params | None) -> Params:
 def write_report(study: StudyResult | str | Path, params: Params | None = None) -> Report:
     """Write report.md, report.html and heatmaps.png into the study folder. params: the model's (default:
     those recorded in study.json, else the reference rig's)."""
-    from host import plots
+    from host import plots  # matplotlib: loaded by the commands that draw, not by every landfish command
 
     study = study if isinstance(study, StudyResult) else load_study(study)
     params = _params_for(study, params)

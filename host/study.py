@@ -9,12 +9,13 @@ never loses or half-writes a finished trial. See docs/study.md.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import contextlib
 import dataclasses
 import datetime
 import fcntl
-import json
 import math
+import multiprocessing
 import re
 import time
 import traceback
@@ -25,9 +26,12 @@ from tqdm import tqdm
 
 from hil_sim.errors import InputError, LandfishError
 from hil_sim.model.sweep import PAPER_AMPS_DEG, PAPER_FREQS_HZ
+from hil_sim.params import load_params
 from host import trial_status
-from host.tables import atomic_output, write_csv_rows
-from host.trial import TrialSpec
+from host.json_file import read_json, write_json
+from host.study_cluster import connect, run_on_cluster
+from host.tables import write_csv_rows
+from host.trial import TrialSpec, judge_again
 from host.trial_status import DOUBTFUL, FAILED, OK, Reason, failure, status_fields
 
 STUDY_FORMAT = "landfish-study"
@@ -51,7 +55,7 @@ class StudyBusyError(LandfishError):
     """Another process is working on the same study folder."""
 
 
-TrialRunner = Callable[[TrialSpec, Path], dict]
+RunTrial = Callable[[TrialSpec, Path], dict]  # run_trial(spec, folder) -> the trial.json record
 
 
 def trial_id_for(freq_hz: float, amp_deg: float) -> str:
@@ -132,41 +136,6 @@ def _with_ids(specs: Sequence) -> list:
     for s in out:
         _check_spec(s.freq_hz, s.amp_deg, s.beta_rad, s.duration_s, s.trial_id)
     return out
-
-
-# --- JSON on disk -------------------------------------------------------------------------------------------
-
-def _plain(value):
-    """JSON-ready copy: numpy scalars and arrays to Python, paths to strings, NaN and infinities to null."""
-    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-        value = value.tolist()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def write_json(path: str | Path, payload: dict) -> Path:
-    """Write payload as JSON via a temporary file renamed into place: the old file survives any failure."""
-    text = json.dumps(_plain(payload), indent=2, allow_nan=False)
-    with atomic_output(path) as tmp, open(tmp, "w") as handle:
-        handle.write(text + "\n")
-    return Path(path)
-
-
-def read_json(path: str | Path) -> dict | None:
-    """A JSON object from path; None when it is missing or not a readable object."""
-    try:
-        with open(path) as handle:
-            value = json.load(handle)
-    except (OSError, ValueError):
-        return None
-    return value if isinstance(value, dict) else None
 
 
 # --- results ------------------------------------------------------------------------------------------------
@@ -366,9 +335,6 @@ def _checked(result, spec) -> dict:
 def _judged_again(folder: Path, record: dict, spec, params) -> dict:
     """A kept trial.json from before today's status checks, judged by them (host.trial.judge_again: its analysis
     and its log when the folder holds one)."""
-    from hil_sim.params import load_params
-    from host.trial import judge_again
-
     return _checked(judge_again(folder, record, params if params is not None else load_params()), spec)
 
 
@@ -411,12 +377,9 @@ def _describe(outcome: dict) -> str:
     return f"FAILED: {outcome.get('reason')}"
 
 
-def _run_parallel(todo: list, out_dir: Path, run_trial: TrialRunner, workers: int, begin, stopped, crashed,
+def _run_parallel(todo: list, out_dir: Path, run_trial: RunTrial, workers: int, begin, stopped, crashed,
                   finish) -> None:
     """The trials of todo in a pool of worker processes, each outcome recorded as it comes (see run_study)."""
-    import concurrent.futures as cf
-    import multiprocessing
-
     context = multiprocessing.get_context("spawn")  # a fresh interpreter: no threads or open ports inherited
     with cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context) as pool:
         futures = {}
@@ -445,14 +408,14 @@ def _run_parallel(todo: list, out_dir: Path, run_trial: TrialRunner, workers: in
             raise
 
 
-def _timed_trial(run_trial: TrialRunner, spec, folder: Path) -> tuple[dict, float]:
+def _timed_trial(run_trial: RunTrial, spec, folder: Path) -> tuple[dict, float]:
     """A trial and its wall time (run in a worker process when the study runs trials in parallel)."""
     start = time.monotonic()
     outcome = run_trial(spec, folder)
     return outcome, time.monotonic() - start
 
 
-def run_study(specs: Sequence, out_dir: str | Path, run_trial: TrialRunner, progress: bool | None = None,
+def run_study(specs: Sequence, out_dir: str | Path, run_trial: RunTrial, progress: bool | None = None,
               retry_failed: bool = True, *, rig: dict | None = None, params=None,
               log: Callable[[str], None] | None = None, workers: int = 1, retry_doubtful: bool = False,
               scheduler: str | None = None) -> StudyResult:
@@ -478,8 +441,6 @@ def run_study(specs: Sequence, out_dir: str | Path, run_trial: TrialRunner, prog
     with contextlib.ExitStack() as stack:
         client = None
         if scheduler:  # before the folder is touched: an unreachable scheduler leaves nothing behind
-            from host.study_cluster import connect
-
             client = stack.enter_context(connect(scheduler))
         return _run_study(specs, out_dir, run_trial, progress, retry_failed, retry_doubtful, rig, params, say, workers,
                           client)
@@ -560,8 +521,6 @@ def _run_study(specs, out_dir: Path, run_trial, progress, retry_failed, retry_do
                 _write_table(_result(out_dir, specs, record, kept))
 
             if client is not None and todo:
-                from host.study_cluster import run_on_cluster
-
                 run_on_cluster(todo, out_dir, run_trial, client, begin, stopped, crashed, finish, _checked)
             elif workers <= 1 or len(todo) <= 1:
                 for spec in todo:

@@ -22,6 +22,10 @@ import uuid
 from pathlib import Path
 
 from hil_sim.errors import LandfishError
+from hil_sim.params import Params
+from hil_sim.rig.drive_rig import find_drive_firmware
+from hil_sim.rig.logger_rig import find_logger_firmware
+from host import board_session
 
 FIRMWARE_DIR = "landfish-firmware"  # under the worker's temporary folder, one subfolder per pair of ELFs
 PROFILER_CALLBACKS = ("profile", "profile-cycle")  # a dask worker's statistical profiler (distributed/worker.py)
@@ -37,9 +41,6 @@ class ShippedFirmware:
     @classmethod
     def from_checkout(cls) -> ShippedFirmware:
         """This checkout's ELFs ($LANDFISH_DRIVE_ELF / $LANDFISH_LOGGER_ELF, else the offline builds)."""
-        from hil_sim.rig.drive_rig import find_drive_firmware
-        from hil_sim.rig.logger_rig import find_logger_firmware
-
         return cls(find_drive_firmware().read_bytes(), find_logger_firmware().read_bytes())
 
     @property
@@ -67,15 +68,13 @@ class ShippedFirmware:
 class ShippedVirtualBoards:
     """connect() for host.trial.run_trial on a worker: a fresh virtual landfish running the firmware it was given."""
 
-    rig_sets: dict
-    params: object  # hil_sim.params.Params
+    virtual: board_session.VirtualRig
+    params: Params
     firmware: ShippedFirmware
 
-    def __call__(self) -> contextlib.AbstractContextManager:
-        from host.trial import virtual_boards
-
+    def __call__(self) -> contextlib.AbstractContextManager[board_session.RobotSession]:
         drive_elf, logger_elf = self.firmware.paths()
-        return virtual_boards(self.rig_sets, self.params, drive_elf=drive_elf, logger_elf=logger_elf)
+        return board_session.robot_on_rig(self.virtual, self.params, drive_elf=drive_elf, logger_elf=logger_elf)
 
 
 def remote_trial(run_trial, spec) -> tuple[dict, dict[str, bytes], float]:
@@ -106,7 +105,7 @@ def unpack(folder: Path, files: dict[str, bytes]) -> None:
 def connect(address: str):
     """A dask.distributed client of the scheduler at address; one clear LandfishError when it cannot be reached."""
     try:
-        from distributed import Client
+        from distributed import Client  # dask: an optional dependency, loaded by a study on a cluster only
     except ImportError:
         raise LandfishError("--scheduler needs dask.distributed: pip install 'landfish[dask]'") from None
     try:
@@ -134,7 +133,7 @@ def run_on_cluster(todo: list, out_dir: Path, run_trial, client, begin, stopped,
     hooks are run_study's: begin, stopped, crashed, finish, and checked(outcome, spec) for the runner's result). A
     LandfishError from a trial (a user's mistake) or an interrupt cancels the rest and is raised, every finished
     trial kept. The workers' profilers are off while the study runs (see _profiler)."""
-    from distributed import as_completed
+    from distributed import as_completed  # dask: an optional dependency (connect has checked it is there)
 
     profiled = [w for w, has in client.run(_profiler, False).items() if has]
     try:

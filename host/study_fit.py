@@ -19,13 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hil_sim.errors import InputError, LandfishError
+from hil_sim.errors import InputError, LandfishError, ParameterError
 from hil_sim.model.fit import LOSS_NAMES, FitResult, FitTrial, fit_losses, head_speed
 from hil_sim.model.phi_input import SinePhi, SmoothedPhi
 from hil_sim.params import Params, load_params
+from host.analysis.inputs import trial_from_log
 from host.analysis.odometry import counts_to_metres
 from host.analysis.trial import DEFAULT_RAMP_S
 from host.analysis.window import DEFAULT_WINDOW_S
+from host.study import load_study
 
 PHI_SOURCES = ("measured", "commanded")
 PHI_RESIDUAL_LIMIT_DEG = 0.25    # 12-bit quantization alone is 0.025 deg RMS
@@ -70,8 +72,6 @@ def study_fit_trials(study_dir: str | Path, params: Params, phi_source: str = "m
     window_s: the steady window (default: each trial's own, from its trial.json). Raises InputError for a
     folder that holds no study or an unknown phi source.
     """
-    from host.study import load_study
-
     if phi_source not in PHI_SOURCES:
         raise InputError(f"--phi must be one of {', '.join(PHI_SOURCES)}, not {phi_source!r}")
     study = load_study(study_dir)
@@ -108,8 +108,6 @@ class _LeaveOut(LandfishError):
 
 def _fit_trial(folder: Path, record: dict, params: Params, phi_source: str, window_s: tuple[float, float]) -> FitTrial:
     """One ok trial's FitTrial from its log; _LeaveOut when the log cannot carry it."""
-    from host.analysis.inputs import trial_from_log
-
     log_name = record.get("log")
     if not log_name or not (folder / log_name).is_file():
         raise _LeaveOut("log", f"no log in {folder}")
@@ -158,9 +156,6 @@ def _fit_trial(folder: Path, record: dict, params: Params, phi_source: str, wind
 
 def study_params(study_dir: str | Path) -> Params:
     """The parameters a study's model ran with (study.json's params over the reference rig's)."""
-    from hil_sim.errors import ParameterError
-    from host.study import load_study
-
     values = load_study(study_dir).record.get("params") or {}
     try:
         return load_params().replace(**{k: v for k, v in values.items() if isinstance(v, (int, float))})
@@ -171,8 +166,6 @@ def study_params(study_dir: str | Path) -> Params:
 def plant_losses(study_dir: str | Path) -> dict[str, float] | None:
     """The virtual plant's loss coefficients, from study.json (its rig and the parameters the plant ran with);
     None for a real robot's study."""
-    from host.study import load_study
-
     record = load_study(study_dir).record
     if (record.get("rig") or {}).get("rig") != "virtual":
         return None

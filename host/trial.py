@@ -19,20 +19,34 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime as dt
-import json
+import functools
 import math
-import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from hil_sim.errors import LandfishError, ParameterError
+from hil_sim.model.phi_input import SinePhi
+from hil_sim.model.simulate import simulate
+from hil_sim.model.steady_state import steady_state_velocity
 from hil_sim.params import Params
+from hil_sim.plant.body_wheels import peak_edge_rate
 from host import trial_status
+from host.analysis.inputs import trial_from_log
+from host.analysis.phi import fit_phi
+from host.analysis.trial import DEFAULT_RAMP_S, analyze_trial
+from host.analysis.window import DEFAULT_WINDOW_S, detrend, window_mask
+from host.board_session import RobotSession, landfish_settings, rig_choice, robot_on_ports, robot_on_rig
 from host.digest import run_digest
-from host.logger_client import WHEEL_DECODER_EDGES_PER_S, WHEEL_DECODERS
+from host.drive_client import DriveError
+from host.json_file import write_json
+from host.logger_client import WHEEL_DECODER_EDGES_PER_S, WHEEL_DECODERS, LoggerError
+from host.logs import LogFormatError, read_log
+from host.logs.export import export
+from host.study_cluster import ShippedFirmware, ShippedVirtualBoards
+from host.transport import TransportError
 from host.trial_status import Reason, failure, status_fields
 
 VIRTUAL_RTC_EPOCH_S = 1_798_761_600  # 2027-01-01T00:00:00Z: the RTC a virtual trial sets
@@ -69,67 +83,33 @@ class TrialSpec:
         return dataclasses.asdict(self)
 
 
-@dataclasses.dataclass
-class TrialBoards:
-    """The two connected, identified boards of one trial; rig is the virtual landfish when there is one."""
-
-    drive: object   # host.drive_client.DriveClient
-    logger: object  # host.logger_client.LoggerClient
-    rig: object | None = None
+Connect = Callable[[], contextlib.AbstractContextManager[RobotSession]]  # a fresh connection to the boards per trial
 
 
-Connect = Callable[[], contextlib.AbstractContextManager]  # a fresh connection to the boards per trial
+class TrialRunner:
+    """runner(spec, out_dir, progress=None) -> dict: run_trial on the boards connect() opens. Picklable, so a study
+    can run trials in worker processes or on a cluster (each trial opens its own connection)."""
+
+    def __init__(self, connect: Connect, params: Params, window_s: tuple[float, float] | None = None):
+        self.connect, self.params, self.window_s = connect, params, window_s
+
+    def __call__(self, spec: TrialSpec, out_dir: Path, progress: Progress | None = None) -> dict:
+        return run_trial(spec, out_dir, self.connect, self.params, progress=progress, window_s=self.window_s)
 
 
-@contextlib.contextmanager
-def virtual_boards(rig_sets: dict[str, object] | None = None, params: Params | None = None,
-                   drive_elf: Path | None = None, logger_elf: Path | None = None) -> Iterator[TrialBoards]:
-    """A fresh virtual landfish (its settings from --rig-set names), both boards connected and identified; the ELFs
-    default to this checkout's builds."""
-    from hil_sim.rig.landfish_rig import LandfishRig, LandfishRigSettings
-    from host.drive_client import DriveClient
-    from host.logger_client import LoggerClient
-    from host.logger_session import BOOT_WAIT_S
-    from host.transport import RigLine
-
-    settings = LandfishRigSettings.from_overrides(rig_sets or {})
-    with LandfishRig(settings, params, drive_elf=drive_elf, logger_elf=logger_elf) as rig:
-        try:
-            # Both links on the rig's own clock: emulated time passes only while a client waits (RigLine).
-            drive = DriveClient(RigLine(rig, rig.drive.chip, "virtual drive", timeout_s=2.0))
-            logger = LoggerClient(RigLine(rig, rig.logger, "virtual logger", timeout_s=2.0))
-            drive.wait_boot(BOOT_WAIT_S)
-            logger.wait_boot(BOOT_WAIT_S)
-            drive.identify(params)
-            logger.identify()
-            yield TrialBoards(drive, logger, rig)
-        finally:
-            rig.remove_image()
-
-
-@contextlib.contextmanager
-def real_boards(drive_port: str, logger_port: str, params: Params | None = None) -> Iterator[TrialBoards]:
-    """The robot's two boards on their serial ports, identified."""
-    from host.drive_client import DriveClient
-    from host.logger_client import LoggerClient
-    from host.logger_session import _identify_after_reset
-    from host.protocol import LOGGER_SPEC
-    from host.transport import SerialLine
-
-    with SerialLine(drive_port, timeout_s=2.0) as drive_line, \
-            SerialLine(logger_port, baud=LOGGER_SPEC.baud, timeout_s=2.0) as logger_line:
-        drive, logger = DriveClient(drive_line), LoggerClient(logger_line)
-        drive.identify(params)
-        _identify_after_reset(logger)
-        yield TrialBoards(drive, logger, None)
-
-
-def _write_json(path: Path, payload: dict) -> None:
-    from host.cli import _json_safe
-
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_json_safe(payload), indent=2) + "\n")
-    os.replace(tmp, path)
+def trial_runner(drive_port: str | None, logger_port: str | None, rig: str | None, rig_sets: list[str],
+                 params: Params, window_s: tuple[float, float] | None = None,
+                 ship_firmware: bool = False) -> TrialRunner:
+    """The TrialRunner for the robot on its two ports or for the virtual landfish (host.board_session.rig_choice's
+    rules); a bad rig option or setting raises before any trial. ship_firmware: the virtual landfish's ELFs travel
+    with the runner as bytes (host/study_cluster.py), for machines that have not built them."""
+    virtual = rig_choice(rig, rig_sets, {"--drive-port": drive_port, "--logger-port": logger_port})
+    if virtual is None:
+        return TrialRunner(functools.partial(robot_on_ports, drive_port, logger_port, params), params, window_s)
+    landfish_settings(virtual)  # a bad name or value is refused before anything starts
+    if ship_firmware:
+        return TrialRunner(ShippedVirtualBoards(virtual, params, ShippedFirmware.from_checkout()), params, window_s)
+    return TrialRunner(functools.partial(robot_on_rig, virtual, params), params, window_s)
 
 
 def _wait_device_s(drive, seconds: float) -> None:
@@ -138,19 +118,12 @@ def _wait_device_s(drive, seconds: float) -> None:
     deadline = drive.line.now() + 10 * seconds + 10
     while int(drive.status()["t_ms"]) - start < seconds * 1000:
         if drive.line.now() > deadline:
-            from host.transport import TransportError
-
             raise TransportError(f"the drive's clock did not advance {seconds:g} s")
         drive.poll(0.05)
 
 
 def predicted_edge_rate(spec: TrialSpec, params: Params) -> float:
     """The fastest wheel's 4x edges per second in this trial, as the model predicts it with the commanded gait."""
-    from hil_sim.model.phi_input import SinePhi
-    from hil_sim.model.simulate import simulate
-    from hil_sim.plant.body_wheels import peak_edge_rate
-    from host.analysis.trial import DEFAULT_RAMP_S
-
     gait = SinePhi(math.radians(spec.amp_deg), spec.freq_hz, spec.beta_rad, DEFAULT_RAMP_S)
     run = simulate(params, gait, spec.duration_s)
     return peak_edge_rate(params, run.t_s, run.u_m_s, run.theta_rad, run.phi_rad, run.x2_m, run.y2_m)
@@ -171,17 +144,13 @@ def wheel_speed_refusal(spec: TrialSpec, params: Params, decoder: str) -> str | 
 
 def _failed(spec: TrialSpec, out_dir: Path, reasons: list[Reason], started: float, extra: dict | None = None) -> dict:
     result = {**spec.as_dict(), **(extra or {}), **status_fields(reasons), "wall_s": time.monotonic() - started}
-    _write_json(out_dir / TRIAL_JSON, result)
+    write_json(out_dir / TRIAL_JSON, result)
     return result
 
 
 def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Params,
               progress: Progress | None = None, window_s: tuple[float, float] | None = None) -> dict:
     """Run one trial into out_dir (see the module docstring); returns what trial.json holds."""
-    from host.drive_client import DriveError
-    from host.logger_client import LoggerError
-    from host.transport import TransportError
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
@@ -249,8 +218,6 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
     except LandfishError as exc:
         reasons = [failure("analysis_failed", f"analysing: {exc}")]
         with contextlib.suppress(LandfishError, OSError):
-            from host.logs import read_log
-
             reasons += log_checks(read_log(result.path), params, closed.get("overruns"))[0]
         return _failed(spec, out_dir, reasons, started,
                        {"log": result.path.name, "log_crc32": f"{result.crc32:08x}" if result.crc32 else None})
@@ -264,7 +231,7 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
     summary.update({"log": result.path.name, "log_verified": result.verified, "log_samples": closed.get("samples"),
                     "log_overruns": closed.get("overruns"), "download_bytes_per_s": result.bytes_per_s,
                     "wall_s": time.monotonic() - started})
-    _write_json(out_dir / TRIAL_JSON, summary)
+    write_json(out_dir / TRIAL_JSON, summary)
     report("done", 1.0)
     return summary
 
@@ -276,12 +243,7 @@ def analyse_trial_folder(spec: TrialSpec, out_dir: Path, log_path: Path, params:
     """Parse, export, analyse and draw one downloaded log; with a virtual rig's truth, compare with it; judge the
     data (host/trial_status.py: the status, its reasons, the wheels' facts), a motor-limited run against the
     amplitude the drive reported (motor_limit, DriveClient.motor_limit)."""
-    from host import plots
-    from host.analysis.inputs import trial_from_log
-    from host.analysis.trial import analyze_trial
-    from host.analysis.window import DEFAULT_WINDOW_S
-    from host.logs import read_log
-    from host.logs.export import export
+    from host import plots  # matplotlib: only a trial that draws its figures loads it
 
     window = tuple(window_s or DEFAULT_WINDOW_S)
     log = read_log(log_path)
@@ -322,10 +284,6 @@ def log_checks(log, params: Params, logger_overruns: int | None = None) -> tuple
 
 def compare_with_truth(analysis, truth: dict, run_edges: list, params: Params, window_s) -> dict:
     """The plant's true steady-state velocity, phi and path, in the analysis's frame, and the analysis's errors."""
-    from hil_sim.model.steady_state import steady_state_velocity
-    from host.analysis.phi import fit_phi
-    from host.analysis.window import detrend, window_mask
-
     rises = [t for t, level in run_edges if level == 1]
     if not rises:
         raise LandfishError("the virtual drive never raised the RUN line")
@@ -375,8 +333,6 @@ def judge_again(folder: str | Path, record: dict, params: Params) -> dict:
     record's analysis and, when the folder still holds it, its log. A trial that failed before its analysis (a rig
     fault) keeps its status and reason; without its log, its old warnings stand as doubts. Returns the new record;
     writes nothing."""
-    from host.logs import LogFormatError, read_log
-
     if record.get("status") == "failed" and "v_ss_m_s" not in record:
         reasons = [r for r in record.get("reasons") or [] if isinstance(r, dict)]
         return {**record, **status_fields(reasons or [failure("rig_fault", record.get("reason") or "failed")])}

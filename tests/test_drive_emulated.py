@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from host.board_session import open_drive
 from host.drive_client import DriveError
-from host.drive_session import open_drive
 from host.protocol import parse_line
 from host.transport import SerialLine
 

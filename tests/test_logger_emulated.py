@@ -28,8 +28,8 @@ from hil_sim.rig.logger_rig import (
     make_card_image,
     mtools,
 )
+from host.board_session import connect_logger
 from host.logger_client import DownloadError, LoggerError, UnsafeNameError
-from host.logger_session import connect_rig
 from host.logs import parse_log
 from host.transport import RigLine
 
@@ -179,7 +179,7 @@ def logger_firmware():
 def start_held(session, trial_id, **params):
     """Set params and start a log: (start reply, the first whole millisecond of rig time after it).
 
-    The rig is on the host's virtual clock (connect_rig): it stands still between the client's waits, so a script of
+    The rig is on the host's virtual clock (connect_logger): it stands still between the client's waits, so a script of
     wheel motion, RUN edges and faults set from here on starts exactly there, and rig.step_to() runs it.
     """
     client = session.client
@@ -278,7 +278,7 @@ def wheel_trial(logger_firmware, tmp_path_factory, request):
     wheels on the LS7366R counters, then on port K (the firmware's own 4x decoder)."""
     tmp = tmp_path_factory.mktemp("wheel_trial")
     rig = LoggerRig(LoggerRigOptions(wheel_counters=request.param))
-    with connect_rig(rig) as session:
+    with connect_logger(rig) as session:
         started, t0 = start_held(session, "T1", sample_hz=200, imu_div=1, file_mb=1)
         script = {"run_at_s": t0 + 0.05, "moves_start_s": t0 + 0.35}  # rig times, from the log's start
         script["moves_end_s"] = script["moves_start_s"] + MOVES_S
@@ -330,7 +330,7 @@ def fast_trial(logger_firmware, tmp_path_factory):
     200 Hz with both IMUs, on the LS7366R counters."""
     tmp = tmp_path_factory.mktemp("fast_trial")
     rig = LoggerRig(LoggerRigOptions())
-    with connect_rig(rig) as session:
+    with connect_logger(rig) as session:
         assert session.client.status()["wheels"] == "ls7366r_x4"
         started, t0 = start_held(session, "FAST", sample_hz=200, imu_div=1, file_mb=2)
         script = {"run_at_s": t0 + 0.05, "moves_start_s": t0 + 0.3}
@@ -458,7 +458,7 @@ def test_card_mtools_parser_and_serial_download_agree(wheel_trial):
 def test_power_cut_keeps_everything_but_the_last_block(logger_firmware, tmp_path):
     options = LoggerRigOptions(wheel_fl_rad_s=3.0, wheel_fr_rad_s=-2.0, wheel_r_rad_s=1.0)
     with LoggerRig(options) as rig:
-        with connect_rig(rig) as session:
+        with connect_logger(rig) as session:
             client = session.client
             started, t0 = start_held(session, "CUT1", file_mb=1)
             run_at_s, cut_s = t0 + 0.05, t0 + 2.0
@@ -497,7 +497,7 @@ def _fault_trial(tmp_path, fault_options: dict, expected_fault: str, fault_after
     log has started."""
     what = fault_options.pop("what", None)
     options = LoggerRigOptions(wheel_fl_rad_s=2.0, **fault_options)
-    with LoggerRig(options) as rig, connect_rig(rig) as session:
+    with LoggerRig(options) as rig, connect_logger(rig) as session:
         client = session.client
         started, t0 = start_held(session, "FAULT", file_mb=1)
         if what is not None:
@@ -540,7 +540,7 @@ def test_card_full_mid_trial_is_reported_and_what_was_written_is_intact(logger_f
 
 @pytest.mark.emu
 def test_a_log_that_does_not_fit_the_card_is_refused(logger_firmware):
-    with LoggerRig(LoggerRigOptions(card_mb=64)) as rig, connect_rig(rig) as session:
+    with LoggerRig(LoggerRigOptions(card_mb=64)) as rig, connect_logger(rig) as session:
         client = session.client
         client.set("file_mb", 100)
         with pytest.raises(LoggerError) as excinfo:
@@ -553,7 +553,7 @@ def test_a_log_that_does_not_fit_the_card_is_refused(logger_firmware):
 @pytest.mark.emu
 def test_a_full_file_ends_the_log_cleanly_with_its_trailer(logger_firmware, tmp_path):
     options = LoggerRigOptions(wheel_r_rad_s=-3.0)
-    with LoggerRig(options) as rig, connect_rig(rig) as session:
+    with LoggerRig(options) as rig, connect_logger(rig) as session:
         client = session.client
         for name, value in (("file_mb", 1), ("sample_hz", 1000), ("imu_div", 1)):
             client.set(name, value)
@@ -584,7 +584,7 @@ def test_multi_megabyte_download_over_a_noisy_link_is_identical_and_resumes(logg
     image = make_card_image(tmp_path / "card.img", 4096, {"LOG00001.BIN": big}, cluster_kib=32)  # a real 4 GB card
     options = LoggerRigOptions(serial_corrupt_rate=2e-5, serial_drop_rate=1e-5, serial_seed=4)
     out = tmp_path / "out"
-    with LoggerRig(options, image=image) as rig, connect_rig(rig) as session:
+    with LoggerRig(options, image=image) as rig, connect_logger(rig) as session:
         client = session.client
         part = out / "LOG00001.BIN.part"
 
@@ -616,7 +616,7 @@ def test_multi_megabyte_download_over_a_noisy_link_is_identical_and_resumes(logg
 
 @pytest.mark.emu
 def test_names_that_are_paths_are_refused_on_both_sides(logger_firmware, tmp_path):
-    with LoggerRig() as rig, connect_rig(rig) as session:
+    with LoggerRig() as rig, connect_logger(rig) as session:
         client = session.client
         for bad in ("../LOG00001.BIN", "/etc/passwd", ".."):
             with pytest.raises(UnsafeNameError):
@@ -634,7 +634,7 @@ def test_names_that_are_paths_are_refused_on_both_sides(logger_firmware, tmp_pat
 
 @pytest.mark.emu
 def test_an_absent_imu_is_reported(logger_firmware):
-    with LoggerRig(LoggerRigOptions(imu_absent="tail")) as rig, connect_rig(rig) as session:
+    with LoggerRig(LoggerRigOptions(imu_absent="tail")) as rig, connect_logger(rig) as session:
         selftest = session.client.selftest()
         assert selftest["imu_tail"] == "absent" and selftest["imu_head"] == "ok" and selftest["card"] == "ok"
         assert session.client.status()["imu_tail"] == "absent"

@@ -223,7 +223,7 @@ def test_study_heatmaps_put_model_and_trials_on_one_scale(tmp_path):
 
 
 def test_landfish_study_runs_resumes_and_prints_json(tmp_path, params, capsys, monkeypatch):
-    from host import cli_study
+    from host.cli import study as cli_study
 
     rig = ModelRig(params, params, fail={"f2_a35"})
     monkeypatch.setattr(cli_study, "_trial_runner", lambda args, workers: rig)
@@ -324,7 +324,7 @@ def test_a_doubtful_trial_is_counted_apart_kept_on_resume_and_left_out_of_the_ag
 
 
 def test_landfish_study_exits_4_when_trials_are_doubtful_and_none_failed(tmp_path, params, capsys, monkeypatch):
-    from host import cli_study
+    from host.cli import study as cli_study
 
     rig = ModelRig(params, params, doubt={"f2_a35"})
     monkeypatch.setattr(cli_study, "_trial_runner", lambda args, workers: rig)

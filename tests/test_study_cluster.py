@@ -11,6 +11,7 @@ import pytest
 from test_study import ModelRig
 
 from hil_sim.errors import LandfishError, ParameterError
+from host.board_session import VirtualRig
 from host.cli import main
 from host.study import load_study, read_json, run_study, study_specs
 from host.study_cluster import ShippedFirmware, ShippedVirtualBoards, remote_trial, unpack
@@ -100,7 +101,7 @@ def test_a_cluster_study_resumes_keeping_finished_trials(cluster, tmp_path, para
 
 @pytest.mark.slow
 def test_landfish_study_scheduler_option(cluster, tmp_path, params, capsys, monkeypatch):
-    from host import cli_study
+    from host.cli import study as cli_study
 
     rig = TaggedRig("cli", params, params, doubt={"f2_a35"})
     monkeypatch.setattr(cli_study, "_trial_runner", lambda args, workers: rig)
@@ -151,14 +152,14 @@ def test_the_firmware_travels_as_bytes_and_lands_in_a_worker_local_folder(tmp_pa
     other = ShippedFirmware(b"other", b"logger-elf-bytes")
     assert other.paths(tmp_path)[0] != drive and drive.read_bytes() == b"drive-elf-bytes"
 
-    import host.trial
+    import host.board_session
 
     seen = {}
-    monkeypatch.setattr(host.trial, "virtual_boards", lambda sets, p, drive_elf, logger_elf: seen.update(
-        sets=sets, drive=Path(drive_elf).read_bytes(), logger=Path(logger_elf).read_bytes()) or "boards")
+    monkeypatch.setattr(host.board_session, "robot_on_rig", lambda virtual, p, drive_elf, logger_elf: seen.update(
+        sets=dict(virtual.sets), drive=Path(drive_elf).read_bytes(), logger=Path(logger_elf).read_bytes()) or "boards")
     import pickle
 
-    connect = pickle.loads(pickle.dumps(ShippedVirtualBoards({"imu_seed": 3}, params, firmware)))
+    connect = pickle.loads(pickle.dumps(ShippedVirtualBoards(VirtualRig({"imu_seed": 3}), params, firmware)))
     assert connect() == "boards"
     assert seen == {"sets": {"imu_seed": 3}, "drive": b"drive-elf-bytes", "logger": b"logger-elf-bytes"}
 
@@ -178,10 +179,10 @@ def test_a_remote_trials_files_come_back_and_only_plain_names_are_written(tmp_pa
 @pytest.mark.emu
 @pytest.mark.slow
 def test_virtual_trials_on_a_cluster_run_the_firmware_they_are_given(tmp_path, params):
-    from host.cli_trial import TrialRunner
+    from host.trial import TrialRunner
 
     specs = study_specs((1.0,), (15.0, 20.0), duration_s=3.0)
-    runner = TrialRunner(ShippedVirtualBoards({}, params, ShippedFirmware.from_checkout()), params, (0.5, 2.5))
+    runner = TrialRunner(ShippedVirtualBoards(VirtualRig(), params, ShippedFirmware.from_checkout()), params, (0.5, 2.5))
     local = run_study(specs, tmp_path / "local", runner)
     # The workers cannot find this checkout's ELFs: they run the ones that came with the task.
     nowhere = {"LANDFISH_DRIVE_ELF": str(tmp_path / "no" / "drive.elf"),

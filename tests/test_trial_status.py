@@ -190,7 +190,7 @@ def test_the_model_check_leaves_a_robot_at_rest_alone():
 
 
 def _cli_trial(monkeypatch, tmp_path, record: dict) -> int:
-    from host import cli_trial
+    from host.cli import trial as cli_trial
 
     def runner(spec, out, progress=None):
         out.mkdir(parents=True, exist_ok=True)

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 from hil_sim.params import load_params
+from host.board_session import VirtualRig, robot_on_rig
 from host.logs import read_log
-from host.trial import TrialSpec, run_trial, virtual_boards
+from host.trial import TrialSpec, run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = load_params()
@@ -24,7 +25,7 @@ SHORT_WINDOW_S = (8.0, 22.0)  # a 24 s gait: the paper's 15-35 s window needs 45
 
 def _trial(tmp_path_factory, name: str, spec: TrialSpec, window_s, **rig_sets) -> dict:
     out = tmp_path_factory.mktemp(name)
-    connect = functools.partial(virtual_boards, rig_sets, PARAMS)
+    connect = functools.partial(robot_on_rig, VirtualRig(rig_sets), PARAMS)
     result = run_trial(spec, out, connect, PARAMS, window_s=window_s)
     result["_dir"] = out
     return result

@@ -48,8 +48,8 @@ def table(log: Log, stream: str | None = None) -> dict[str, np.ndarray]:
 
 def _write_parquet(path: Path, cols: dict[str, np.ndarray], metadata: dict[str, str]) -> Path:
     """Parquet via a temporary file in the same folder, renamed into place."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    import pyarrow as pa  # pyarrow: loaded by a parquet export only, not by every command
+    import pyarrow.parquet as pq  # pyarrow: as above
 
     arrays = {}
     for name, values in cols.items():

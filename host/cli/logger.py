@@ -1,30 +1,21 @@
-"""`landfish logger ...`: thin wrappers over the logger client (status, params, trials, the card's logs, clock, tests)."""
+"""`landfish logger ...`: thin wrappers over the logger client (status, params, trials, the card's logs, clock, tests),
+on a port or an emulated logger (host/board_session.py)."""
 
 from __future__ import annotations
 
 import time
 
 from hil_sim.errors import InputError, LandfishError
-
-
-def _print_json(payload) -> None:
-    from host.cli import _print_json as print_json
-
-    print_json(payload)
-
-
-def add_device_options(parser) -> None:
-    """--port / --rig virtual / --rig-set / --json, as every logger command takes them."""
-    from host.cli import _add_device_options
-
-    _add_device_options(parser, "logger", "setting of the virtual logger, e.g. card_image=card.img or imu_absent=tail")
+from host.board_session import open_logger
+from host.cli.common import Parser, add_logger_options, print_json
+from host.logger_client import UnsafeNameError, safe_log_name
 
 
 def _emit(args, payload: dict, text: str, session) -> int:
     if session.rig is not None:
         payload["truth"] = session.rig.truth()
     if args.json:
-        _print_json(payload)
+        print_json(payload)
     else:
         print(text)
     return 0
@@ -48,8 +39,6 @@ def _assignments(items: list[str]) -> list[tuple[str, float]]:
 
 
 def _entry_text(e) -> str:
-    from host.logger_client import UnsafeNameError, safe_log_name
-
     try:
         safe_log_name(e.name)
         name, note = e.name, ""
@@ -60,8 +49,6 @@ def _entry_text(e) -> str:
 
 
 def cmd_logger(args) -> int:
-    from host.logger_session import open_logger
-
     with open_logger(args.port, args.rig, args.rig_sets) as session:
         client = session.client
         action = args.action
@@ -78,8 +65,7 @@ def cmd_logger(args) -> int:
                 result.update(client.set(name, value))
             if args.save:
                 client.save()
-            return _emit(args, {"set": result, "saved": args.save}, _pairs(result) + (" (saved)" if args.save else ""),
-                         session)
+            return _emit(args, {"set": result, "saved": args.save}, _pairs(result) + (" (saved)" if args.save else ""), session)
         if action == "start":
             return _start(args, session)
         if action == "stop":
@@ -105,8 +91,12 @@ def cmd_logger(args) -> int:
             raw = client.zero()
             if args.save:
                 client.save()
-            return _emit(args, {"joint_zero_raw": raw, "saved": args.save},
-                         f"joint zero: {raw} counts" + (" (saved)" if args.save else ""), session)
+            return _emit(
+                args,
+                {"joint_zero_raw": raw, "saved": args.save},
+                f"joint zero: {raw} counts" + (" (saved)" if args.save else ""),
+                session,
+            )
         if action == "selftest":
             result = client.selftest()
             bad = [k for k, v in result.items() if v != "ok"]
@@ -117,8 +107,14 @@ def cmd_logger(args) -> int:
 
 def _start(args, session) -> int:
     client = session.client
-    for name, value in (("amp_deg", args.amp_deg), ("freq_hz", args.freq), ("beta_rad", args.beta),
-                        ("sample_hz", args.sample_hz), ("imu_div", args.imu_div), ("file_mb", args.file_mb)):
+    for name, value in (
+        ("amp_deg", args.amp_deg),
+        ("freq_hz", args.freq),
+        ("beta_rad", args.beta),
+        ("sample_hz", args.sample_hz),
+        ("imu_div", args.imu_div),
+        ("file_mb", args.file_mb),
+    ):
         if value is not None:
             client.set(name, value)
     if args.rtc_now:
@@ -135,27 +131,29 @@ def _start(args, session) -> int:
         text += f"\nstopped after {args.seconds:g} s: {_pairs(payload['stop'])}"
         if status["state"] == "FAULT":
             _emit(args, payload, text, session)
-            raise LandfishError(f"the logger faulted during the trial: {status['fault']} (what it wrote before is on "
-                                f"the card: `landfish logger ls`)")
+            raise LandfishError(
+                f"the logger faulted during the trial: {status['fault']} (what it wrote before is on "
+                f"the card: `landfish logger ls`)"
+            )
     return _emit(args, payload, text, session)
 
 
 def register(sub) -> None:
     """Add `landfish logger ...` to the landfish parser."""
-    from host.cli import _Parser
-
     p = sub.add_parser("logger", help="talk to the logger (a Mega 2560, or an emulated one)")
-    actions = p.add_subparsers(dest="action", required=True, parser_class=_Parser)
-    for name, help_text in (("status", "identify and print the logger's state, counts, card and sensors"),
-                            ("params", "print every logger parameter"),
-                            ("stop", "close the open log (or clear a fault)"),
-                            ("ls", "list the logs on the card"),
-                            ("selftest", "probe the card, the joint encoder, both IMUs and the RTC")):
-        add_device_options(actions.add_parser(name, help=help_text))
+    actions = p.add_subparsers(dest="action", required=True, parser_class=Parser)
+    for name, help_text in (
+        ("status", "identify and print the logger's state, counts, card and sensors"),
+        ("params", "print every logger parameter"),
+        ("stop", "close the open log (or clear a fault)"),
+        ("ls", "list the logs on the card"),
+        ("selftest", "probe the card, the joint encoder, both IMUs and the RTC"),
+    ):
+        add_logger_options(actions.add_parser(name, help=help_text))
     a = actions.add_parser("set", help="set logger parameters: NAME=VALUE ...")
     a.add_argument("assignments", nargs="+", metavar="NAME=VALUE")
     a.add_argument("--save", action="store_true", help="also keep them in EEPROM")
-    add_device_options(a)
+    add_logger_options(a)
     a = actions.add_parser("start", help="start logging a trial (the trial's metadata first)")
     a.add_argument("trial", metavar="TRIAL_ID", help="the trial's id, recorded in the log header (A-Z a-z 0-9 . _ -)")
     a.add_argument("--amp-deg", type=float, metavar="DEG")
@@ -166,15 +164,15 @@ def register(sub) -> None:
     a.add_argument("--file-mb", type=int, metavar="MIB")
     a.add_argument("--rtc-now", action="store_true", help="set the logger's clock from this computer's first")
     a.add_argument("--seconds", type=float, metavar="S", help="log for S seconds, then stop (one whole trial)")
-    add_device_options(a)
+    add_logger_options(a)
     a = actions.add_parser("rm", help="delete logs from the card")
     a.add_argument("names", nargs="+", metavar="NAME")
-    add_device_options(a)
+    add_logger_options(a)
     a = actions.add_parser("rtc", help="read the shield's clock, or set it")
     a.add_argument("--set-now", action="store_true", help="set it to this computer's time (UTC)")
     a.add_argument("--set", type=int, metavar="UNIX_S", help="set it to seconds since 1970 (UTC)")
-    add_device_options(a)
+    add_logger_options(a)
     a = actions.add_parser("zero", help="take the joint encoder's reading now as the tail's centre")
     a.add_argument("--save", action="store_true", help="also keep it in EEPROM")
-    add_device_options(a)
+    add_logger_options(a)
     p.set_defaults(func=cmd_logger)
