@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import pytest
 
+from host.board_session import open_drive, open_logger
 from host.drive_client import DriveError
-from host.drive_session import open_drive
 from host.logger_client import LoggerError
-from host.logger_session import open_logger
 
 
 @pytest.mark.emu
@@ -42,5 +41,6 @@ def test_a_logger_set_with_one_bad_pair_changes_nothing():
         assert client.get() == before
 
 
+@pytest.mark.emu
 def test_the_cli_s_drive_set_names_the_bad_pair_in_one_line(cli):
     cli.refused("drive", "set", "freq_hz=1", "bogus=1", "--rig", "virtual", needle="unknown drive parameter 'bogus'")

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from hil_sim.rig.drive_rig import DriveRig
+from host.board_session import open_drive
 from host.drive_client import DriveError
-from host.drive_session import open_drive
 from host.protocol import parse_line
 from host.transport import RigLine
 

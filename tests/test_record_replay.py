@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from host.drive_session import open_drive
+from host.board_session import open_drive
 from host.rig_record import RecordingError, RigRecorder, read_recording, replay
 from host.transport import RigLine
 

@@ -49,14 +49,17 @@ class BackgroundRig(abc.ABC):
         self._thread.start()
 
     def _loop(self, speed: float | None) -> None:
+        if speed is None:
+            while not self._stop.is_set():
+                self.step()
+            return
         wall0, emulated0 = time.monotonic(), self.time_s
         while not self._stop.is_set():
             self.step()
-            if speed is not None:
-                # Sleep until the wall clock has caught up with the emulated time this slice reached.
-                ahead_s = (self.time_s - emulated0) / speed - (time.monotonic() - wall0)
-                if ahead_s > 0:
-                    self._stop.wait(ahead_s)
+            # Sleep until the wall clock has caught up with the emulated time this slice reached.
+            ahead_s = (self.time_s - emulated0) / speed - (time.monotonic() - wall0)
+            if ahead_s > 0:
+                self._stop.wait(ahead_s)
 
     def stop(self) -> None:
         """Stop the background thread and wait for its last step (the rig keeps its state)."""

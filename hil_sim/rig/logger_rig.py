@@ -638,6 +638,11 @@ class LoggerRig(BackgroundRig):
         with self._lock:
             self.card.flush()
 
+    def read_card_file(self, name: str) -> bytes:
+        """A file's bytes as the card holds them now (its FAT32 read by mtools from the flushed image)."""
+        self.flush_card()
+        return mtools(["mtype", f"::{name}"], self.image_path, binary=True)
+
     def close(self) -> None:
         """Stop, free the chip, commit the card to its image (which stays, unless it was a temporary one)."""
         self.stop()
