@@ -2,7 +2,8 @@
 
 The host tests are PlatformIO's: `pio test -e native_offline` builds each suite firmware/tests/test_<library>/ (with
 the doctest main at the root of firmware/tests) and the libraries it includes, with the host's g++
-(tools/platformio/native-offline), and runs it, as a user does; the logger application's suite runs in
+(tools/platformio/native-offline), and runs it, as a user does (the drive application's suite among them, against
+the fake ports and the simulated tail of firmware/tests/test_drive_app/drive_fakes.h); the logger application's suite runs in
 `pio test -e native_logger_offline` (the same, built against the logger's protocol), and so does the parameter table
 both boards share (lib/params), once against each board's protocol. Every source of a library in LIBRARIES has its
 test_<source>.cpp in its library's suite.
@@ -21,8 +22,8 @@ LIB = ROOT / "firmware" / "lib"
 PROTO = LIB / "proto"
 TESTS = ROOT / "firmware" / "tests"
 # Portable libraries (no Arduino, no avr headers) and the AVR they are compile-checked for.
-LIBRARIES = {"core": "atmega328p", "params": "atmega328p", "storage": "atmega2560", "logfmt": "atmega2560",
-             "sensors": "atmega2560", "logger_app": "atmega2560"}
+LIBRARIES = {"core": "atmega328p", "params": "atmega328p", "drive_app": "atmega328p", "storage": "atmega2560",
+             "logfmt": "atmega2560", "sensors": "atmega2560", "logger_app": "atmega2560"}
 # Libraries built against the logger's protocol (proto_defs.h picks proto_defs_logger.h); their suites run in
 # `pio test -e native_logger_offline`.
 LOGGER_SPEC = {"logger_app"}

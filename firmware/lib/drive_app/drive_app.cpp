@@ -282,7 +282,8 @@ __attribute__((noinline)) static uint8_t drive_app_run(DriveApp* app)
     return refusal;
 }
 
-// `stop` always works: ramp out a gait, abort a calibration, clear a fault (motor stays off).
+// `stop` always works: ramp out a gait, abort a calibration, clear a fault. The last two end in IDLE, not
+// calibrated, with the motor off (the spec: a tracking fault may have cost counts, `calibrate` makes it READY).
 static void drive_app_stop(DriveApp* app)
 {
     switch (app->state) {
@@ -291,13 +292,11 @@ static void drive_app_stop(DriveApp* app)
         drive_app_enter(app, PROTO_STATE_STOPPING, PROTO_FAULT_NONE);
         break;
     case PROTO_STATE_CALIBRATING:
-        calib_abort(&app->calib);
-        app->duty_q14 = 0;
-        drive_app_enter(app, PROTO_STATE_IDLE, PROTO_FAULT_NONE);
-        break;
     case PROTO_STATE_FAULT:
-        drive_app_enter(app, app->calibrated ? PROTO_STATE_READY : PROTO_STATE_IDLE, PROTO_FAULT_NONE);
-        drive_pid_reset(&app->pid, 0);
+        calib_abort(&app->calib);  // no effect after a fault
+        app->duty_q14 = 0;
+        app->calibrated = 0;
+        drive_app_enter(app, PROTO_STATE_IDLE, PROTO_FAULT_NONE);
         break;
     default:
         break;
