@@ -7,10 +7,10 @@
 #include <string.h>
 
 #include <deque>
-#include <map>
 #include <string>
 #include <vector>
 
+#include "../line_fakes.h"
 #include "../test_sensors/sensor_fakes.h"
 #include "../test_storage/storage_fakes.h"
 #include "logfmt_block.h"
@@ -46,17 +46,6 @@ struct FakePorts {
 };
 extern FakePorts fake;
 
-// One reply or message line, split: its seq (-1 plain, -2 async), its words and its key=value fields.
-struct FakeLine {
-    int seq = -1;
-    std::string text;
-    std::vector<std::string> words;
-    std::map<std::string, std::string> fields;
-    bool ok() const { return !words.empty() && words[0] == "ok"; }
-    bool err(const char* name) const { return words.size() >= 2 && words[0] == "err" && words[1] == name; }
-    uint32_t num(const char* key) const { return (uint32_t)strtoul(fields.at(key).c_str(), nullptr, 10); }
-};
-
 // The fake link sends up to n bytes of what waits, in order (text and bulk runs alike).
 static inline void fake_uart_send(size_t n)
 {
@@ -87,35 +76,6 @@ static inline size_t fake_bulk_left()
         n += t.data ? t.len : 0;
     }
     return n;
-}
-
-// Splits "$SS text*CCCC" or a plain line (no newline).
-static inline FakeLine fake_line(const std::string& raw)
-{
-    FakeLine l;
-    std::string text = raw;
-    if (!raw.empty() && raw[0] == '$' && raw.size() >= 9) {
-        l.seq = raw[1] == '!' ? -2 : (int)strtol(raw.substr(1, 2).c_str(), nullptr, 16);
-        text = raw.substr(4, raw.size() - 9);
-    }
-    l.text = text;
-    size_t i = 0;
-    while (i < text.size()) {
-        size_t j = text.find(' ', i);
-        std::string w = text.substr(i, j == std::string::npos ? std::string::npos : j - i);
-        if (!w.empty()) {
-            l.words.push_back(w);
-            size_t eq = w.find('=');
-            if (eq != std::string::npos) {
-                l.fields[w.substr(0, eq)] = w.substr(eq + 1);
-            }
-        }
-        if (j == std::string::npos) {
-            break;
-        }
-        i = j + 1;
-    }
-    return l;
 }
 
 // Lets the link send everything, then takes every complete line out of fake.out (a `read` reply's raw bytes go to
@@ -209,14 +169,7 @@ struct Harness {
     void type(const std::string& text)
     {
         seq = (seq + 1) & 0xFF;
-        char head[4];
-        snprintf(head, sizeof(head), "%02X ", seq);
-        std::string framed = std::string(head) + text;
-        uint16_t crc = proto_crc16_update(PROTO_CRC16_INIT, framed.data(), framed.size());
-        char tail[8];
-        snprintf(tail, sizeof(tail), "*%04X\n", crc);
-        std::string line = "$" + framed + tail;
-        for (char c : line) {
+        for (char c : fake_request(seq, text)) {
             logger_app_byte(app, (uint8_t)c, now_us);
         }
     }
