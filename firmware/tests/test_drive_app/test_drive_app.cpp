@@ -27,11 +27,21 @@ bool drive_port_save(const uint8_t* image, size_t len)
 
 // ---- helpers ------------------------------------------------------------------------------------------------------
 
-static std::string param_name(uint8_t code)
+static std::string name_of(uint8_t table, uint8_t code)
 {
     char name[PROTO_NAME_SIZE];
-    proto_name_copy(name, sizeof(name), PROTO_NAMES_PARAM, code);
+    proto_name_copy(name, sizeof(name), table, code);
     return name;
+}
+
+static std::string param_name(uint8_t code)
+{
+    return name_of(PROTO_NAMES_PARAM, code);
+}
+
+static std::string state_name(uint8_t code)
+{
+    return name_of(PROTO_NAMES_STATE, code);
 }
 
 // Every line is framed right: the CRC of each reply and message checks.
@@ -95,7 +105,7 @@ TEST_CASE("drive_app: a corrupt parameter image boots with the defaults and says
     CHECK(h.request("get amp_deg").text == "ok get amp_deg=25");
 }
 
-TEST_CASE("drive_app: help, id and status answer in every state, framed and plain")
+TEST_CASE("drive_app: help lists the commands, id names the drive and its rig, a plain request gets a plain reply")
 {
     DriveHarness h;
     h.lines();
@@ -108,12 +118,7 @@ TEST_CASE("drive_app: help, id and status answer in every state, framed and plai
     REQUIRE(plain.size() == 1);
     CHECK(plain[0].seq == PROTO_SEQ_PLAIN);
     CHECK(plain[0].text.rfind("ok status state=IDLE fault=NONE ", 0) == 0);
-    REQUIRE(h.request("calibrate").ok());
-    h.run_ms(50);
-    CHECK(h.request("status").fields["state"] == "CALIBRATING");
-    CHECK(h.request("id").ok());
-    CHECK(h.request("help").ok());
-    CHECK(h.request("get kp").ok());
+    CHECK(h.request("help me").err("BAD_ARG"));
 }
 
 TEST_CASE("drive_app: get gives every parameter in table order, or one; unknown names and bad arguments refused")
@@ -306,6 +311,73 @@ TEST_CASE("drive_app: calibrate is refused while calibrating, running or stoppin
     h.run_ms(100);
     CHECK(h.app.state == PROTO_STATE_STOPPING);
     CHECK(h.request("calibrate").err("BAD_STATE"));
+}
+
+// Brings a fresh drive into state (a name of the spec's); the lines on the way taken.
+static void enter_state(DriveHarness& h, const std::string& state)
+{
+    if (state == "FAULT") {
+        h.plant.encoder_dead = true;
+        REQUIRE(h.request("calibrate").ok());
+        REQUIRE(h.run_until(PROTO_STATE_FAULT, 5000));
+    } else if (state == "CALIBRATING") {
+        REQUIRE(h.request("calibrate").ok());
+        h.run_ms(10);
+    } else if (state != "IDLE") {
+        calibrated(h);
+        if (state != "READY") {
+            REQUIRE(h.request("run").ok());
+            h.run_ms(200);
+        }
+        if (state == "STOPPING") {
+            REQUIRE(h.request("stop").ok());
+        }
+    }
+    h.lines();
+    REQUIRE(h.status().fields["state"] == state);
+}
+
+TEST_CASE("drive_app: each command in each state: accepted where the spec says, BAD_STATE elsewhere with no effect")
+{
+    // The spec's table (docs/protocol.md): the states each request is accepted in. calibrate, run and stop, accepted,
+    // change the state: their own cases check them.
+    static const char* const ANY = "IDLE CALIBRATING READY RUNNING STOPPING FAULT";
+    static const char* const SETTLED = "IDLE READY FAULT";
+    struct Row {
+        const char* request;
+        const char* states;
+    };
+    static const Row ROWS[] = {
+        {"help", ANY}, {"id", ANY}, {"status", ANY}, {"get amp_deg", ANY}, {"get", ANY},
+        {"set amp_deg 20", SETTLED}, {"set telemetry_hz 0", ANY},  // telemetry_hz is live
+        {"save", SETTLED}, {"telemetry 0", ANY}, {"calibrate", SETTLED}, {"run", "READY"},
+    };
+    for (const char* state : {"IDLE", "CALIBRATING", "READY", "RUNNING", "STOPPING", "FAULT"}) {
+        DriveHarness h;
+        enter_state(h, state);
+        for (const Row& row : ROWS) {
+            std::string request = row.request;
+            std::string cmd = request.substr(0, request.find(' '));
+            bool accepted = (" " + std::string(row.states) + " ").find(" " + std::string(state) + " ") != std::string::npos;
+            if (accepted && (cmd == "calibrate" || cmd == "run")) {
+                continue;
+            }
+            CAPTURE(state);
+            CAPTURE(request);
+            float amp_deg = h.app.params.amp_deg;
+            int saves = fake.saves;
+            FakeLine reply = h.request(request);
+            if (accepted) {
+                CHECK(reply.ok());
+            } else {
+                CHECK(reply.text == "err BAD_STATE " + cmd + " not allowed in " + state);
+                CHECK(h.app.params.amp_deg == amp_deg);
+                CHECK(fake.saves == saves);
+            }
+            CHECK(h.lines().empty());  // no state message
+            CHECK(state_name(h.app.state) == state);
+        }
+    }
 }
 
 // The fault a calibration ends in on a plant set up by setup (before calibrate) and change (each tick while
@@ -544,7 +616,7 @@ TEST_CASE("drive_app: run ramps in the sine and reaches amp_deg; stop ramps it o
     CHECK(h.app.state == PROTO_STATE_READY);
 }
 
-TEST_CASE("drive_app: duty_max and the gains set in READY reach the controller of the next run")
+TEST_CASE("drive_app: duty_max set in READY bounds the next run's duty; set back to 1, the duty goes beyond")
 {
     DriveHarness h;
     calibrated(h);
