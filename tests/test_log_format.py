@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from host.logs import LogFormatError, parse_log, read_log
 from host.logs.export import export, table
-from host.logs.format import BLOCK_SIZE, HEAD, HEAD_SIZE, PAYLOAD_SIZE, check_block
+from host.logs.format import BLOCK_SIZE, HEAD, HEAD_SIZE, MAGIC, PAYLOAD_SIZE, SPARSE_MAGICS, check_block
 from host.logs.header import evaluate, parse_header
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -521,3 +521,120 @@ def test_block_head_layout_matches_the_spec(base):
     assert block[:6] == b"LFLGH\x01" and HEAD.size == HEAD_SIZE == 32
     magic, kind, version, used, log_id, seq, prev, text_len, zero, count, reserved = HEAD.unpack_from(block)
     assert (log_id, seq, prev, zero, reserved, count) == (0xC0FFEE, 0, 0, 0, 0, base["header_blocks"])
+
+
+# --- impossible header values -------------------------------------------------------------------------------
+
+
+def with_header(base, old: str, new: str) -> bytes:
+    """The base log with one header line replaced, re-chained as a logger would have written it."""
+    text = parse_log(base["data"]).header.text
+    assert old in text
+    return rechain(header_blocks(text.replace(old, new, 1).encode()) + base["data"][base["header_blocks"] * BLOCK_SIZE:])
+
+
+@pytest.mark.parametrize("old, new, finding", [
+    ("rate_hz 500\n", "rate_hz 0\n", "rate_hz '0' is not a whole number in 1..65535"),
+    ("rate_hz 500\n", "rate_hz -200\n", "rate_hz '-200' is not a whole number in 1..65535"),
+    ("rate_hz 500\n", "rate_hz 1e999\n", "rate_hz '1e999' is not a whole number in 1..65535"),
+    ("rate_hz 500\n", "rate_hz inf\n", "rate_hz 'inf' is not a whole number in 1..65535"),
+    ("rate_hz 500\n", "rate_hz 65536\n", "rate_hz '65536' is not a whole number in 1..65535"),
+    ("rate_hz 500\n", "rate_hz 200.5\n", "rate_hz '200.5' is not a whole number in 1..65535"),
+    ("rate_hz 500\n", "rate_hz 500\nrate_hz 200\n", "'rate_hz' is given twice"),
+    ("rate_hz 500\n", "rate_hz 500 Hz\n", "a rate_hz line is 'rate_hz VALUE', one word"),
+    ("imu_decimation 5\n", "imu_decimation 0\n", "imu_decimation '0' is not a whole number in 1..255"),
+    ("imu_decimation 5\n", "imu_decimation -5\n", "imu_decimation '-5' is not a whole number in 1..255"),
+    ("imu_decimation 5\n", "imu_decimation 256\n", "imu_decimation '256' is not a whole number in 1..255"),
+    ("t0_us 1000000\n", "t0_us -1\n", "t0_us '-1' is not a whole number in 0..4294967295"),
+    ("t0_us 1000000\n", "t0_us 4294967296\n", "t0_us '4294967296' is not a whole number in 0..4294967295"),
+    ("board mega_logger\n", "board mega_logger\nmeta_invalid -2\n", "meta_invalid '-2' is not a whole number in 1.."),
+    ("board mega_logger\n", "board mega_logger\nmeta_invalid 0\n", "meta_invalid '0' is not a whole number in 1.."),
+    ("rtc 2026-12-15T13:26:00\n", "rtc 2026-02-30T13:26:00\n", "rtc '2026-02-30T13:26:00' is not a YYYY-MM-DDTHH:MM:SS"),
+    ("cal wheel_decoder=0\n", "cal wheel_decoder=-\n", "cal wheel_decoder '-' is not a finite number"),
+    ("cal wheel_decoder=0\n", "cal wheel_decoder=1e999\n", "cal wheel_decoder '1e999' is not a finite number"),
+    ("b flags 0 run\n", "b flags -1 run\n", "bit -1 is outside flags (bits 0..7)"),
+    ("b flags 0 run\n", "b flags 8 run\n", "bit 8 is outside flags (bits 0..7)"),
+    ("b flags 0 run\n", "b wheel_fl_counts 0 run\n", "flag bits need an unsigned integer field; wheel_fl_counts is i32"),
+    ("e code 0 none\n", "e code -1 none\n", "enum value -1 is not a value of code (u8)"),
+    ("e code 0 none\n", "e code 256 none\n", "enum value 256 is not a value of code (u8)"),
+])
+def test_each_impossible_header_value_is_a_finding(base, old, new, finding):
+    log = parse_or_error(with_header(base, old, new))
+    assert log is not None, "a bad header value must not make the log unreadable"
+    assert any(finding in p for p in log.report.problems), log.report.problems
+    assert any(finding in line for line in log.report.lines())
+    assert not log.report.clean and log.report.checksum == "ok"
+    assert recovered(log) == ids_of(base, range(base["blocks"]))  # the records are all still there
+
+
+def test_impossible_values_are_not_used(base):
+    h = parse_log(with_header(base, "rate_hz 500\nimu_decimation 5\n", "rate_hz 0\nimu_decimation 0\n")).header
+    assert h.rate_hz is None and h.imu_decimation is None
+    assert "rate_hz" not in h.numbers() and "imu_decimation" not in h.numbers()
+    h = parse_log(with_header(base, "rate_hz 500\n", "rate_hz 500\nrate_hz 7\n")).header
+    assert h.rate_hz == 500.0 and "rate_hz" not in h.extra
+    h = parse_log(with_header(base, "b flags 0 run\n", "b flags -1 run\n")).header
+    assert "run" not in [name for _, _, name in h.streams["enc"].bits]
+    assert parse_log(base["data"]).report.clean  # and the base log itself has no finding
+
+
+def test_an_unknown_end_reason_is_a_finding(base):
+    data = bytearray(base["data"])
+    struct.pack_into("<H", data, len(data) - BLOCK_SIZE + 28, 7)
+    log = parse_log(rechain(bytes(data)))
+    r = log.report
+    assert r.end_reason == "7" and r.checksum == "ok" and not r.clean
+    assert "trailer: end reason 7 is not one the format defines (0 stop, 1 card_full, 2 card_error, 3 low_power)" \
+        in r.problems
+    assert recovered(log) == ids_of(base, range(base["blocks"]))
+
+
+# --- files of block magics ----------------------------------------------------------------------------------
+
+
+def scan_progress(data: bytes):
+    """parse_or_error with a progress callback: (the log or None, the progress calls)."""
+    calls = []
+    try:
+        log = parse_log(data, progress=lambda done, total: calls.append((done, total)))
+    except LogFormatError as exc:
+        assert "reader bug" not in str(exc), str(exc)
+        log = exc
+    return log, calls
+
+
+def assert_progress(calls, total: int):
+    done = [d for d, _ in calls]
+    assert calls and all(t == total for _, t in calls) and done == sorted(set(done)) and done[-1] == total
+
+
+def test_a_file_of_nothing_but_block_magics_is_scanned_to_the_end():
+    magics = MAGIC * (3 * 2**20)  # 12 MiB
+    error, calls = scan_progress(magics)
+    assert isinstance(error, LogFormatError) and str(error) == f"not a landfish log: no valid block in its {len(magics)} bytes"
+    assert_progress(calls, len(magics))
+    assert len(calls) >= 3  # a report every 4 MiB, and at the end
+
+
+def test_a_log_with_megabytes_of_block_magics_inside_and_after(base):
+    full = base["data"]
+    h = base["header_blocks"] * BLOCK_SIZE
+    magics = MAGIC * (9 * 2**18) + MAGIC[:2]  # 9 MiB and 2 bytes: the rest of the log is not at a 512-byte step
+    log, calls = scan_progress(full[:h] + magics + full[h:] + magics)
+    r = log.report
+    assert recovered(log) == ids_of(base, range(base["blocks"]))
+    assert r.checksum == "ok" and r.has_trailer and r.missing_blocks == 0 and not r.clean
+    assert [(s.offset, s.length, s.reason) for s in r.skips] == [(h, len(magics), "bad CRC")]
+    assert r.skipped_bytes == len(magics) and r.after_trailer_bytes == len(magics)
+    assert_progress(calls, len(full) + 2 * len(magics))
+
+
+def test_a_valid_block_among_dense_magics_is_found_at_any_offset(base):
+    full = base["data"]
+    h = base["header_blocks"] * BLOCK_SIZE
+    for lead in (0, 1, 3, 4 * SPARSE_MAGICS + 1, 4 * SPARSE_MAGICS + 2):  # before and after the turn to numpy
+        junk = MAGIC * (2 * SPARSE_MAGICS) + MAGIC[:lead % 4] + MAGIC * (lead // 4)
+        log = parse_log(full[:h] + junk + full[h:h + BLOCK_SIZE] + junk + full[h + BLOCK_SIZE:])
+        assert recovered(log) == ids_of(base, range(base["blocks"])), lead
+        assert [s.length for s in log.report.skips] == [len(junk), len(junk)]
+        assert log.report.checksum == "ok"

@@ -10,6 +10,8 @@ import binascii
 import dataclasses
 import struct
 
+import numpy as np
+
 from hil_sim.errors import LandfishError
 
 MAGIC = b"LFLG"
@@ -25,6 +27,10 @@ KIND_NAMES = {KIND_HEADER: "header", KIND_DATA: "data", KIND_TRAILER: "trailer"}
 MIN_RECORD = 5  # a tag and a clock
 # The trailer's count: why the log ended (firmware/lib/logfmt/logfmt_block.h, LogfmtEnd).
 END_REASONS = {0: "stop", 1: "card_full", 2: "card_error", 3: "low_power"}
+
+MAGIC_WORD = int.from_bytes(MAGIC, "little")
+SPARSE_MAGICS = 256  # magics block_candidates finds with bytes.find before it turns to numpy
+_KIND_WORDS = tuple(kind | VERSION << 8 for kind in (KIND_HEADER, KIND_DATA, KIND_TRAILER))  # bytes 4, 5 of a head
 
 # magic, kind, version, used, log_id, seq, crc32_prev, word_a, word_b, count, reserved
 HEAD = struct.Struct("<4sBBHIIIIIHH")
@@ -83,19 +89,39 @@ def check_block(buf: bytes, offset: int, view: memoryview | None = None) -> tupl
     return Block(offset, kind, used, log_id, seq, crc32_prev, word_a, word_b, count), ""
 
 
-def find_next_block(buf: bytes, after: int) -> int | None:
-    """Offset of the first valid block after a bad one at `after`: at the next 512-byte steps, or at any
-    byte offset when the data has shifted and one comes earlier; None when there is none."""
-    n = len(buf)
-    aligned = None
-    for offset in range(after + BLOCK_SIZE, n - BLOCK_SIZE + 1, BLOCK_SIZE):
-        if buf[offset:offset + 4] == MAGIC and check_block(buf, offset)[0] is not None:
-            aligned = offset
-            break
-    limit = aligned if aligned is not None else n - BLOCK_SIZE + 1
-    offset = buf.find(MAGIC, after + 1, limit + 3)
-    while 0 <= offset < limit:
-        if (offset - after) % BLOCK_SIZE and check_block(buf, offset)[0] is not None:
-            return offset
-        offset = buf.find(MAGIC, offset + 1, limit + 3)
-    return aligned
+def block_candidates(buf: bytes, lo: int, hi: int) -> np.ndarray:
+    """Offsets in [lo, hi), ascending, where a block may start: the magic, a known kind, this version and a head
+    that check_block would accept; only their CRC-16 is left to check. The first SPARSE_MAGICS magics are found
+    with bytes.find; past them (a file of nothing but magics) numpy reads the rest as little-endian u32 words in
+    each of the four byte phases: a word equal to the magic followed by one that holds a kind and the version."""
+    hi = min(hi, len(buf) - BLOCK_SIZE + 1)
+    if hi <= lo:
+        return np.zeros(0, dtype=np.int64)
+    found, at = [], buf.find(MAGIC, lo, hi + 3)
+    while at >= 0 and len(found) < SPARSE_MAGICS:
+        found.append(at)
+        at = buf.find(MAGIC, at + 4, hi + 3)
+    phases = [np.asarray(found, dtype=np.int64)]
+    if at >= 0:  # many magics: the rest of the stretch in numpy
+        for start in range(at, min(at + 4, hi)):
+            words = (hi - start + 3) // 4  # offsets start, start + 4, ... below hi; the word after each is in buf
+            v = np.frombuffer(buf, "<u4", count=words + 1, offset=start)
+            kind_version = v[1:] & 0xFFFF
+            hit = (v[:-1] == MAGIC_WORD) & (
+                (kind_version == _KIND_WORDS[0]) | (kind_version == _KIND_WORDS[1]) | (kind_version == _KIND_WORDS[2]))
+            phases.append(np.flatnonzero(hit) * 4 + start)
+    at = np.sort(np.concatenate(phases)).astype(np.int64)
+    arr = np.frombuffer(buf, dtype=np.uint8)
+    kind, version = arr[at + 4], arr[at + 5]
+    used, seq, count = (_gather_le(arr, at + offset, size) for offset, size in ((6, 2), (12, 4), (28, 2)))
+    ok = (version == VERSION) & (used <= PAYLOAD_SIZE) & ((kind == KIND_HEADER) | (kind == KIND_DATA) | (kind == KIND_TRAILER))
+    ok &= ~(((kind == KIND_DATA) & (count * MIN_RECORD > used)) | ((kind == KIND_HEADER) & ((seq >= count) | (used == 0))))
+    return at[ok]
+
+
+def _gather_le(arr: np.ndarray, at: np.ndarray, size: int) -> np.ndarray:
+    """The little-endian unsigned integers of size bytes at each offset in at, as int64."""
+    value = np.zeros(at.size, dtype=np.int64)
+    for k in range(size):
+        value |= arr[at + k].astype(np.int64) << (8 * k)
+    return value

@@ -20,6 +20,9 @@ TYPES = {"u8": "u1", "i8": "i1", "u16": "<u2", "i16": "<i2", "u32": "<u4", "i32"
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\Z")
 FORMAT_NAME = "landfish-log"
+# The top-level lines the format defines (docs/log-format.md, "Lines"); other ones are kept in Header.extra.
+TOP_KEYS = ("board", "fw", "build", "rtc", "t0_us", "rate_hz", "imu_decimation", "meta_invalid")
+FLAG_TYPES = ("u8", "u16", "u32")  # a `b` line's field: flags are bits of an unsigned integer
 
 
 class ExpressionError(ValueError):
@@ -235,6 +238,7 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
     extra: dict[str, str] = {}
     problems: list[str] = []
     streams: list[_StreamBuilder] = []
+    seen: set[str] = set()
     for line_no, line in enumerate(lines[1:], start=2):
         words = line.split(" ")
         key = words[0]
@@ -268,12 +272,28 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
                 if target_field is None:
                     problems.append(f"header line {line_no}: '{key}' names '{words[1][:40]}', no field of {s.name}")
                 elif key == "b":
-                    if value >= 8 * np.dtype(TYPES[target_field.type]).itemsize:
-                        problems.append(f"header line {line_no}: bit {value} is outside {target_field.name}")
+                    bits = 8 * np.dtype(TYPES[target_field.type]).itemsize
+                    if target_field.type not in FLAG_TYPES:
+                        problems.append(f"header line {line_no}: flag bits need an unsigned integer field; "
+                                        f"{target_field.name} is {target_field.type}")
+                    elif not 0 <= value < bits:
+                        problems.append(f"header line {line_no}: bit {value} is outside {target_field.name} "
+                                        f"(bits 0..{bits - 1})")
                     else:
                         s.bits.append((words[1], value, words[3]))
+                elif target_field.type == "f32" or not _fits(value, target_field.type):
+                    problems.append(f"header line {line_no}: enum value {value} is not a value of {target_field.name} "
+                                    f"({target_field.type})")
                 else:
                     s.enums.setdefault(words[1], {})[value] = words[3]
+        elif key in TOP_KEYS:
+            seen.add(key)
+            if key in top:
+                problems.append(f"header line {line_no}: '{key}' is given twice; the first value counts")
+            elif len(words) != 2 or not words[1]:
+                problems.append(f"header line {line_no}: a {key} line is '{key} VALUE', one word")
+            else:
+                top[key] = words[1]
         elif len(words) == 2 and NAME.match(key) and key not in top:
             top[key] = words[1]
         else:
@@ -283,31 +303,40 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
         raise LogFormatError("header: no record streams declared")
     if len({s.id for s in built}) != len(built) or len({s.name for s in built}) != len(built):
         raise LogFormatError("header: two streams share an id or a name")
-    for key in ("board", "fw", "build", "rtc", "t0_us", "rate_hz", "imu_decimation"):
-        if key not in top:
+    for key in TOP_KEYS:
+        if key not in seen and key != "meta_invalid":
             problems.append(f"header: no '{key}' line")
-    if "meta_invalid" in top:
-        problems.append(f"header: the logger left out {top['meta_invalid']} invalid metadata entries")
-    known = {"board", "fw", "build", "rtc", "t0_us", "rate_hz", "imu_decimation", "meta_invalid"}
-    extra.update({k: v for k, v in top.items() if k not in known})
+    invalid = _optional_int(top.get("meta_invalid"), "meta_invalid", problems, 1)
+    if invalid is not None:
+        problems.append(f"header: the logger left out {invalid} invalid metadata entries")
+    extra.update({k: v for k, v in top.items() if k not in TOP_KEYS})
     t0_us = _optional_int(top.get("t0_us"), "t0_us", problems)
-    decimation = _optional_int(top.get("imu_decimation"), "imu_decimation", problems)
-    rate = top.get("rate_hz")
-    rate_hz = float(rate) if rate is not None and NUMBER.match(rate) else None
-    if rate is not None and rate_hz is None:
-        problems.append(f"header: rate_hz '{rate[:40]}' is not a number")
+    decimation = _optional_int(top.get("imu_decimation"), "imu_decimation", problems, 1, 255)
+    rate = _optional_int(top.get("rate_hz"), "rate_hz", problems, 1, 65535)
+    for name, value in cal.items():
+        if not NUMBER.match(value) or not math.isfinite(float(value)):
+            problems.append(f"header: cal {name} '{value[:40]}' is not a finite number")
+    rate_hz = None if rate is None else float(rate)
     return Header(version, top.get("board", "unknown"), top.get("fw", "unknown"), top.get("build", "unknown"),
                   _rtc(top.get("rtc"), problems), t0_us, rate_hz, decimation, cal, meta, {s.name: s for s in built},
                   extra, text, tuple(problems), log_id, header_blocks)
 
 
-def _optional_int(text: str | None, key: str, problems: list[str]) -> int | None:
+def _optional_int(text: str | None, key: str, problems: list[str], lo: int = 0, hi: int = 2**32 - 1) -> int | None:
+    """A top-level value the firmware writes as an unsigned integer in lo..hi (logfmt_header.h); None, with a
+    problem noted, for anything else."""
     if text is None:
         return None
-    if not re.fullmatch(r"\d{1,12}", text):
-        problems.append(f"header: {key} '{text[:40]}' is not a whole number")
+    if not re.fullmatch(r"\d{1,12}", text) or not lo <= int(text) <= hi:
+        problems.append(f"header: {key} '{text[:40]}' is not a whole number in {lo}..{hi}")
         return None
     return int(text)
+
+
+def _fits(value: int, ftype: str) -> bool:
+    """Whether an integer is a value of an integer field type."""
+    info = np.iinfo(np.dtype(TYPES[ftype]))
+    return int(info.min) <= value <= int(info.max)
 
 
 def _rtc(text: str | None, problems: list[str]) -> datetime.datetime | None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -31,11 +32,13 @@ from host.logs.format import (
     KIND_TRAILER,
     Block,
     LogFormatError,
+    block_candidates,
     check_block,
-    find_next_block,
 )
 from host.logs.header import ExpressionError, Header, StreamSchema, evaluate, parse_header
 
+Progress = Callable[[int, int], None]  # progress(bytes scanned, file bytes)
+SCAN_CHUNK = 4 << 20  # bytes searched for candidate blocks at a time, and between progress reports
 EVENT_STREAM = "event"  # the stream of RUN edges, errors and marks (docs/log-format.md, "Events")
 
 
@@ -185,45 +188,97 @@ class Log:
         return {"header": self.header.summary(), "report": self.report.as_dict()}
 
 
-def read_log(path: str | Path) -> Log:
-    """Reads and parses a log file (OSError if it cannot be read)."""
+def read_log(path: str | Path, progress: Progress | None = None) -> Log:
+    """Reads and parses a log file (OSError if it cannot be read). progress(done, total): called as the scan
+    moves through the file's bytes, every 4 MiB and at the end."""
     path = Path(path)
     data = path.read_bytes()
     try:
-        return parse_log(data)
+        return parse_log(data, progress)
     except LogFormatError as exc:
         raise LogFormatError(f"{path}: {exc}") from None
 
 
-def parse_log(data: bytes) -> Log:
-    """Parses a whole log held in memory."""
+def parse_log(data: bytes, progress: Progress | None = None) -> Log:
+    """Parses a whole log held in memory; progress as for read_log."""
     try:
-        return _parse(bytes(data))
+        return _parse(bytes(data), progress)
     except LogFormatError:
         raise
     except Exception as exc:  # the contract is LogFormatError or a Log, whatever the bytes
         raise LogFormatError(f"cannot parse ({type(exc).__name__}: {exc}); a reader bug, please report it") from exc
 
 
-def _scan(buf: bytes) -> tuple[list[Block], list[Skip]]:
-    """Every valid block in file order, and the bad stretches between and after them."""
+class _Reporter:
+    """Calls progress(done, total) as the scan moves forward, at most once per SCAN_CHUNK and once at the end."""
+
+    def __init__(self, progress: Progress | None, total: int):
+        self.progress, self.total, self.done = progress, total, 0
+
+    def update(self, done: int) -> None:
+        done = min(done, self.total)
+        if self.progress is not None and (done - self.done >= SCAN_CHUNK or done == self.total > self.done):
+            self.done = done
+            self.progress(done, self.total)
+
+
+class _Candidates:
+    """The file's possible block starts (format.block_candidates), found a chunk at a time as the scan reaches
+    them, each CRC-checked at most once."""
+
+    def __init__(self, buf: bytes, view: memoryview, reporter: _Reporter):
+        self.buf, self.view, self.reporter = buf, view, reporter
+        self.searched = 0  # candidates below this offset are in self.offsets
+        self.offsets = np.zeros(0, dtype=np.int64)
+        self.index = 0
+
+    def next_valid(self, after: int) -> int | None:
+        """Offset of the first valid block after `after` (the first at any byte offset, so that a stretch of lost or
+        inserted bytes costs only the blocks it touches), or None when there is none."""
+        n = len(self.buf)
+        while True:
+            offsets, i = self.offsets, self.index
+            i += int(np.searchsorted(offsets[i:], after, side="right"))
+            while i < offsets.size:
+                offset = int(offsets[i])
+                i += 1
+                if check_block(self.buf, offset, self.view)[0] is not None:
+                    self.index = i
+                    return offset
+            self.index = i
+            if self.searched > n - BLOCK_SIZE:
+                return None
+            lo = max(self.searched, after + 1)
+            self.offsets, self.index = block_candidates(self.buf, lo, lo + SCAN_CHUNK), 0
+            self.searched = lo + SCAN_CHUNK
+            self.reporter.update(self.searched)
+
+
+def _scan(buf: bytes, progress: Progress | None = None) -> tuple[list[Block], list[Skip]]:
+    """Every valid block in file order, and the bad stretches between and after them: 512-byte steps while the
+    blocks are valid; past a bad one, the first valid block at any offset."""
     blocks, skips = [], []
     pos, n = 0, len(buf)
     view = memoryview(buf)
+    reporter = _Reporter(progress, n)
+    candidates = _Candidates(buf, view, reporter)
     while pos + BLOCK_SIZE <= n:
         block, reason = check_block(buf, pos, view)
         if block is not None:
             blocks.append(block)
             pos += BLOCK_SIZE
+            reporter.update(pos)
             continue
-        nxt = find_next_block(buf, pos)
+        nxt = candidates.next_valid(pos)
         end = n if nxt is None else nxt
         skips.append(Skip(pos, end - pos, reason))
         if nxt is None:
-            return blocks, skips
+            pos = n
+            break
         pos = nxt
     if pos < n:
         skips.append(Skip(pos, n - pos, "short"))
+    reporter.update(n)
     return blocks, skips
 
 
@@ -438,9 +493,9 @@ def _gaps(present: set[int], last: int) -> list[tuple[int, int]]:
     return gaps
 
 
-def _parse(buf: bytes) -> Log:
+def _parse(buf: bytes, progress: Progress | None = None) -> Log:
     report = ParseReport(file_bytes=len(buf))
-    blocks, scan_skips = _scan(buf)
+    blocks, scan_skips = _scan(buf, progress)
     if not blocks:
         raise LogFormatError(f"not a landfish log: no valid block in its {len(buf)} bytes")
     headers = [b for b in blocks if b.kind == KIND_HEADER]
@@ -489,6 +544,9 @@ def _parse(buf: bytes) -> Log:
     report.has_trailer = trailer is not None
     if trailer is not None:
         report.end_reason = END_REASONS.get(trailer.count, str(trailer.count))
+        if trailer.count not in END_REASONS:
+            known = ", ".join(f"{code} {name}" for code, name in END_REASONS.items())
+            report.problems.append(f"trailer: end reason {trailer.count} is not one the format defines ({known})")
         report.trailer_records = trailer.word_a
         report.file_crc32 = trailer.crc32_prev
         report.after_trailer_bytes = tail
