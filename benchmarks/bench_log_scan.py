@@ -6,7 +6,8 @@ found and computed the CRC-16 of each, so a file of nothing but magics cost a CR
 finds candidate block starts with numpy (the magic, a known kind, the version and a consistent head) and
 computes CRCs only for those. Both run on the same bytes and must find the same blocks and skips.
 
-Files: 50 MB of block magics ("LFLG" repeated), 50 MB of random bytes, and a valid log (10 min at 500 Hz, IMUs
+Files: 50 MB of block magics ("LFLG" repeated), 50 MB of random bytes, 50 MB of forged block heads (one per
+512 bytes, every check passed but the CRC-16, so each costs a CRC in both), and a valid log (10 min at 500 Hz, IMUs
 every 5th tick, written by the firmware's encoder through tools/logfmt_tool). Times are wall clock, the best of
 --repeat runs in memory (the baseline runs once on the 50 MB files: it takes about half a minute each).
 
@@ -26,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tools/ and b
 
 from benchmarks.bench_log_parse import trial_script  # noqa: E402
 from host.logs import LogFormatError, parse_log  # noqa: E402
-from host.logs.format import BLOCK_SIZE, MAGIC, check_block  # noqa: E402
+from host.logs.format import BLOCK_SIZE, HEAD, KIND_DATA, MAGIC, VERSION, check_block  # noqa: E402
 from host.logs.parse import Skip, _scan  # noqa: E402
 from tools.logfmt_tool import sample_logs  # noqa: E402
 
@@ -71,6 +72,13 @@ def baseline_scan(buf: bytes):
     return blocks, skips
 
 
+def forged_heads(size: int) -> bytes:
+    """size bytes of 512-byte slots, each a data block's head that passes every check but the CRC-16: the case
+    where the scan cannot avoid a CRC per candidate."""
+    head = HEAD.pack(MAGIC, KIND_DATA, VERSION, 100, 1, 0, 0, 0, 0, 20, 0)
+    return (head.ljust(BLOCK_SIZE, b"\x5a")) * (size // BLOCK_SIZE)
+
+
 def best_time(fn, data: bytes, repeat: int):
     """(best seconds, the last result) of repeat calls of fn(data)."""
     best, result = float("inf"), None
@@ -94,6 +102,7 @@ def main() -> int:
         sample_logs.write(tool, trial_script(60.0 * args.minutes, 500, 5, seed=2), path)
         files = {f"{size / 1e6:.0f} MB of block magics": MAGIC * (size // 4),
                  f"{size / 1e6:.0f} MB of random bytes": random.Random(11).randbytes(size),
+                 f"{size / 1e6:.0f} MB of forged heads, one per 512 bytes, bad CRCs": forged_heads(size),
                  f"valid log, {args.minutes:g} min at 500 Hz": path.read_bytes()}
     for name, data in files.items():
         mb = len(data) / 1e6

@@ -104,12 +104,13 @@ class Command:
     reply: str
     errors: tuple[str, ...]
     description: str
+    labels: tuple[str, ...] = ()  # what the usage calls each argument (FILE OFFSET LENGTH); default its kind
 
     @property
     def usage(self) -> str:
-        """'set NAME VALUE', 'get [NAME]': the text the drive prints after 'usage:'."""
+        """'set NAME VALUE', 'get [NAME]', 'read FILE OFFSET LENGTH': the text the board prints after 'usage:'."""
         required = len(self.args) - self.optional
-        words = [a if i < required else f"[{a}]" for i, a in enumerate(self.args)]
+        words = [a if i < required else f"[{a}]" for i, a in enumerate(self.labels or self.args)]
         return " ".join([self.name, *words])
 
 
@@ -249,8 +250,11 @@ def load_spec(path: Path | str = SPEC_PATH) -> Spec:
             raise SpecError(f"spec: command {name} takes a WORD but the protocol sets no word_max")
         if (args == ("VALUE",)) != (param is not None) or (param is not None and param not in params):
             raise SpecError(f"spec: command {name}: a lone VALUE needs `param`, a known parameter")
+        labels = tuple(c.get("labels", ()))
+        if labels and (len(labels) != len(args) or not all(re.fullmatch(r"[A-Z][A-Z_]*", w) for w in labels)):
+            raise SpecError(f"spec: command {name}: labels are one UPPER_SNAKE word per argument")
         commands[name] = Command(name, i, args, optional, param, frozenset(state_list), c["reply"],
-                                 tuple(c.get("errors", ())), c["description"])
+                                 tuple(c.get("errors", ())), c["description"], labels)
 
     messages: dict[str, Message] = {}
     for m in raw["message"]:

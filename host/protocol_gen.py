@@ -126,6 +126,10 @@ def generate_header(spec: Spec = SPEC) -> str:
         f"#define PROTO_USES_ARGS_UINT {int('UINT' in used)}",
         "",
     ]
+    labelled = any(c.labels for c in spec.commands.values())
+    if labelled:  # a spec without labels gets the usage from the argument kinds, and no table
+        out += ["// Usage texts are in PROTO_CMD_USAGE (a name table: each command's arguments as `usage:` shows them).",
+                "#define PROTO_USES_USAGE_TEXT 1", ""]
     _enum(out, "ProtoCmd", "PROTO_CMD_", [(c.name, c.code, c.description) for c in spec.commands.values()],
           "PROTO_CMD_COUNT")
     _enum(out, "ProtoErr", "PROTO_ERR_", [(e.name, e.code, e.description) for e in spec.errors.values()],
@@ -159,6 +163,8 @@ def generate_header(spec: Spec = SPEC) -> str:
     ]
     for key, _ in NAME_TABLES:
         out.append(f"extern const char PROTO_{key}_NAMES[] PROTO_ROM;")
+    if labelled:
+        out.append("extern const char PROTO_CMD_USAGE[] PROTO_ROM;")
     out += [
         "",
         "// Messages built from a struct, fields in wire order as X(name, TYPE, arg); arg = decimals of a FLOAT.",
@@ -195,6 +201,8 @@ def generate_header(spec: Spec = SPEC) -> str:
     out.append("};")
     for key, attr in NAME_TABLES:
         _names_table(out, f"PROTO_{key}_NAMES", getattr(spec, attr))
+    if labelled:
+        _names_table(out, "PROTO_CMD_USAGE", [c.usage.partition(" ")[2] for c in spec.commands.values()])
     out += ["", "#endif  // PROTO_DEFS_IMPL", "", f"#endif  // {guard}", ""]
     return "\n".join(out)
 

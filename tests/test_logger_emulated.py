@@ -621,11 +621,14 @@ def test_names_that_are_paths_are_refused_on_both_sides(logger_firmware, tmp_pat
         for bad in ("../LOG00001.BIN", "/etc/passwd", ".."):
             with pytest.raises(UnsafeNameError):
                 client.download(bad, tmp_path)
-        client.line.write_line(b"read ../x 0 16")  # a plain request straight to the firmware
-        reply = client.poll(2.0)
-        while reply is not None and not (hasattr(reply, "ok") and reply.seq is None):
+        for line, message in ((b"read ../x 0 16", "'../x' is not a name (1..15 of A-Z a-z 0-9 . _ -)"),
+                              (b"read LOG00001.BIN 0", "usage: read FILE OFFSET LENGTH")):
+            client.line.write_line(line)  # a plain request straight to the firmware
             reply = client.poll(2.0)
-        assert reply is not None and not reply.ok and reply.error == "BAD_ARG"
+            while reply is not None and not (hasattr(reply, "ok") and reply.seq is None):
+                reply = client.poll(2.0)
+            assert reply is not None and not reply.ok and reply.error == "BAD_ARG"
+            assert reply.message == message
         with pytest.raises(LoggerError) as excinfo:
             client.request("read", "..", 0, 16)
         assert excinfo.value.error in ("NO_FILE", "BAD_ARG")

@@ -548,6 +548,11 @@ def test_logger_request_vectors(vec):
         with pytest.raises(ProtocolError) as excinfo:
             protocol.LOGGER.parse_request(line)
         assert excinfo.value.error == vec["error"]
+        if "reply" in vec:  # the board's words, as the host reads them; a usage is the spec's
+            reply = protocol.LOGGER.parse_line(_bytes(vec["reply"]))
+            assert isinstance(reply, Reply) and not reply.ok and reply.error == vec["error"]
+            if reply.message.startswith("usage: "):
+                assert reply.message == f"usage: {protocol.LOGGER.commands[vec['command']].usage}"
         return
     request = protocol.LOGGER.parse_request(line)
     assert (request.command, request.word, list(request.uints)) == (vec["command"], vec["word"], vec["uints"])
@@ -571,8 +576,9 @@ def _write_logger_vectors_header(path: Path) -> None:
         cmd = f"PROTO_CMD_{v['command'].upper()}" if v.get("command") else "PROTO_CMD_NONE"
         word = _c_string(v["word"]) if v.get("word") else "NULL"
         uints = (v["uints"] + [0, 0])[:2]
+        reply = _c_string(v["reply"]) if v.get("reply") else "NULL"
         out.append(f"    {{{_c_string(v['name'])}, {_c_string(v['bytes'])}, {len(_bytes(v['bytes']))}, PROTO_ERR_{v['error']}, "
-                   f"{cmd}, {word}, {len(v['uints'])}, {{{uints[0]}u, {uints[1]}u}}}},")
+                   f"{cmd}, {word}, {len(v['uints'])}, {{{uints[0]}u, {uints[1]}u}}, {reply}}},")
     out.append("};")
     path.write_text("\n".join(out) + "\n")
 

@@ -1,9 +1,11 @@
 // Host tests of firmware/lib/proto built for the logger's protocol (PROTO_SPEC_LOGGER): its WORD and UINT
-// arguments against the shared vectors (logger_vectors.h, written by tests/test_protocol.py).
+// arguments and its error replies against the shared vectors (logger_vectors.h, written by tests/test_protocol.py).
 #define DOCTEST_CONFIG_IMPLEMENT_WITH_MAIN
 #include <doctest/doctest.h>
 
 #include <string.h>
+
+#include <string>
 
 #include "proto_cmd.h"
 #include "proto_line.h"
@@ -17,9 +19,25 @@ struct VecLoggerRequest {
     const char* word;  // NULL: none expected
     uint8_t n_uints;
     uint32_t uints[2];
+    const char* reply;  // the error reply, newline included; NULL: not given
 };
 
 #include "logger_vectors.h"
+
+// The error reply proto_out_request_error writes for a refused request, as text.
+static std::string error_reply(const ProtoRequest* req, uint8_t err)
+{
+    static char data[PROTO_REPLY_MAX + 1];
+    ProtoBuf buf = {};
+    buf.data = data;
+    buf.cap = sizeof data;
+    ProtoOut out;
+    proto_out_begin(&out, proto_buf_put, &buf, req->seq);
+    proto_out_request_error(&out, req, err);
+    proto_out_end(&out);
+    REQUIRE(!buf.overflow);
+    return std::string(data, buf.len);
+}
 
 TEST_CASE("logger requests: WORD and UINT arguments decode and are checked as the vectors say")
 {
@@ -35,8 +53,12 @@ TEST_CASE("logger requests: WORD and UINT arguments decode and are checked as th
         }
         REQUIRE(event == PROTO_LINE_READY);
         ProtoRequest req;
-        CHECK(proto_request_parse(&req, line.buf, line.len, false) == v.err);
+        uint8_t err = proto_request_parse(&req, line.buf, line.len, false);
+        CHECK(err == v.err);
         if (v.err != PROTO_ERR_OK) {
+            if (v.reply) {
+                CHECK(error_reply(&req, err) == v.reply);
+            }
             continue;
         }
         CHECK(req.cmd == v.cmd);

@@ -267,7 +267,8 @@ def _scan(buf: bytes, progress: Progress | None = None) -> tuple[list[Block], li
         if block is not None:
             blocks.append(block)
             pos += BLOCK_SIZE
-            reporter.update(pos)
+            if progress is not None:
+                reporter.update(pos)
             continue
         nxt = candidates.next_valid(pos)
         end = n if nxt is None else nxt

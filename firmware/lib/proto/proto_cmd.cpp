@@ -14,6 +14,9 @@ static const char* proto_names(uint8_t table, uint8_t* rows) {
         case PROTO_NAMES_FAULT: *rows = PROTO_FAULT_COUNT; return PROTO_FAULT_NAMES;
         case PROTO_NAMES_STATE: *rows = PROTO_STATE_COUNT; return PROTO_STATE_NAMES;
         case PROTO_NAMES_PARAM: *rows = PROTO_PARAM_COUNT; return PROTO_PARAM_NAMES;
+#ifdef PROTO_USES_USAGE_TEXT
+        case PROTO_NAMES_USAGE: *rows = PROTO_CMD_COUNT; return PROTO_CMD_USAGE;
+#endif
         default: *rows = 0; return NULL;
     }
 }
@@ -261,13 +264,20 @@ static void proto_out_quoted(ProtoOut* out, const char* word) {
     proto_out_char(out, '\'');
 }
 
-// "usage: set NAME VALUE", "usage: get [NAME]".
+// "usage: set NAME VALUE", "usage: get [NAME]": the spec's usage text, or else each argument's kind.
 static void proto_out_usage(ProtoOut* out, uint8_t cmd) {
+    PROTO_OUT_LIT(out, "usage: ");
+    proto_out_name(out, PROTO_NAMES_CMD, cmd);
+#ifdef PROTO_USES_USAGE_TEXT
+    const char* text = proto_name_row(PROTO_NAMES_USAGE, cmd);
+    if (text != NULL && proto_rom_byte(text) != '\0') {
+        proto_out_char(out, ' ');
+        proto_out_rom(out, text);
+    }
+#else
     ProtoCmdDef def;
     proto_cmd_def(cmd, &def);
     uint8_t count = proto_cmd_arg_count(def.args);
-    PROTO_OUT_LIT(out, "usage: ");
-    proto_out_name(out, PROTO_NAMES_CMD, cmd);
     for (uint8_t i = 0; i < count; i++) {
         bool optional = i + def.optional >= count;
         bool is_name = def.args != PROTO_ARGS_VALUE && i == 0;
@@ -280,7 +290,25 @@ static void proto_out_usage(ProtoOut* out, uint8_t cmd) {
         }
         if (optional) proto_out_char(out, ']');
     }
+#endif
 }
+
+#if PROTO_USES_ARGS_WORD || PROTO_USES_ARGS_UINT
+// What kind of argument a refused word (req->detail) is: PROTO_ARGS_WORD, _UINT, or _VALUE for a parameter's number.
+static uint8_t proto_cmd_detail_kind(const ProtoRequest* req) {
+    ProtoCmdDef def;
+    if (!proto_cmd_def(req->cmd, &def)) return PROTO_ARGS_VALUE;
+    switch (def.args) {
+        case PROTO_ARGS_WORD: return PROTO_ARGS_WORD;
+        case PROTO_ARGS_UINT: return PROTO_ARGS_UINT;
+        case PROTO_ARGS_WORD_UINT_UINT:
+            return (req->argc >= 2 && req->detail == req->argv[1]) ? PROTO_ARGS_WORD : PROTO_ARGS_UINT;
+        default: return PROTO_ARGS_VALUE;
+    }
+}
+#else
+#define proto_cmd_detail_kind(req) PROTO_ARGS_VALUE  // only parameters' numbers are refused words
+#endif
 
 // The standard message of each request error.
 void proto_out_request_error(ProtoOut* out, const ProtoRequest* req, uint8_t err) {
@@ -311,7 +339,14 @@ void proto_out_request_error(ProtoOut* out, const ProtoRequest* req, uint8_t err
                 proto_out_usage(out, req->cmd);
             } else {
                 proto_out_quoted(out, req->detail);
-                if (proto_cmd_param_is_int(req->param)) {
+                uint8_t kind = proto_cmd_detail_kind(req);
+                if (kind == PROTO_ARGS_WORD) {
+                    PROTO_OUT_LIT(out, " is not a name (1..");
+                    proto_out_u32(out, PROTO_WORD_MAX);
+                    PROTO_OUT_LIT(out, " of A-Z a-z 0-9 . _ -)");
+                } else if (kind == PROTO_ARGS_UINT) {
+                    PROTO_OUT_LIT(out, " is not a whole number 0..4294967295");
+                } else if (proto_cmd_param_is_int(req->param)) {
                     PROTO_OUT_LIT(out, " is not an integer");
                 } else {
                     PROTO_OUT_LIT(out, " is not a number");

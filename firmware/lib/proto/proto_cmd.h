@@ -45,6 +45,7 @@ enum ProtoNames {
     PROTO_NAMES_FAULT = 2,
     PROTO_NAMES_STATE = 3,
     PROTO_NAMES_PARAM = 4,
+    PROTO_NAMES_USAGE = 5,  // each command's arguments as `usage:` shows them (PROTO_USES_USAGE_TEXT specs only)
 };
 
 // The code whose name equals word, ASCII case ignored; 0xFF (PROTO_CMD_NONE, ...) when none does.

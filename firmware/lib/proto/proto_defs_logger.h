@@ -22,6 +22,9 @@
 #define PROTO_USES_ARGS_WORD 1
 #define PROTO_USES_ARGS_UINT 1
 
+// Usage texts are in PROTO_CMD_USAGE (a name table: each command's arguments as `usage:` shows them).
+#define PROTO_USES_USAGE_TEXT 1
+
 enum ProtoCmd {
     PROTO_CMD_HELP = 0,  // List the command names.
     PROTO_CMD_ID = 1,  // Identify: board, firmware version, protocol version and build id.
@@ -29,12 +32,12 @@ enum ProtoCmd {
     PROTO_CMD_GET = 3,  // Read one parameter, or all of them.
     PROTO_CMD_SET = 4,  // Change one parameter in RAM (`save` keeps it across resets); the trial's metadata (amp_deg, f...
     PROTO_CMD_SAVE = 5,  // Write every parameter to EEPROM; they are loaded at boot.
-    PROTO_CMD_START = 6,  // Start a trial log named by the trial id WORD: a new LOGnnnnn.BIN of file_mb preallocated cont...
+    PROTO_CMD_START = 6,  // Start a trial log named by the trial id TRIAL_ID (a WORD): a new LOGnnnnn.BIN of file_mb prea...
     PROTO_CMD_STOP = 7,  // LOGGING: write the last block and the trailer, set the file's size, back to IDLE. FAULT: clea...
-    PROTO_CMD_LS = 8,  // The log at position UINT (0 when left out) of the card's root folder; NO_FILE past the last.
-    PROTO_CMD_RM = 9,  // Delete the log named WORD (its clusters are freed).
-    PROTO_CMD_READ = 10,  // Send LENGTH (1..chunk_max) bytes of the log WORD from byte OFFSET, after a reply that gives t...
-    PROTO_CMD_RTC = 11,  // Read the shield's clock, or set it to UINT seconds since 1970 (UTC, 2000..2099); valid=0 afte...
+    PROTO_CMD_LS = 8,  // The log at position INDEX (0 when left out) of the card's root folder; NO_FILE past the last.
+    PROTO_CMD_RM = 9,  // Delete the log named FILE (its clusters are freed).
+    PROTO_CMD_READ = 10,  // Send LENGTH (1..chunk_max) bytes of the log FILE from byte OFFSET, after a reply that gives t...
+    PROTO_CMD_RTC = 11,  // Read the shield's clock, or set it to UNIX_S seconds since 1970 (UTC, 2000..2099); valid=0 af...
     PROTO_CMD_ZERO = 12,  // Take the joint encoder's reading now as its zero (the drive's calibrated centre); `save` keep...
     PROTO_CMD_SELFTEST = 13,  // Probe every part: the card, the AS5600, both LSM9DS1 (identity and configuration) and the RTC...
     PROTO_CMD_COUNT = 14
@@ -124,6 +127,7 @@ extern const char PROTO_ERR_NAMES[] PROTO_ROM;
 extern const char PROTO_FAULT_NAMES[] PROTO_ROM;
 extern const char PROTO_STATE_NAMES[] PROTO_ROM;
 extern const char PROTO_PARAM_NAMES[] PROTO_ROM;
+extern const char PROTO_CMD_USAGE[] PROTO_ROM;
 
 // Messages built from a struct, fields in wire order as X(name, TYPE, arg); arg = decimals of a FLOAT.
 // BOARD and VERSION fields write PROTO_BOARD / PROTO_VERSION and have no struct member.
@@ -294,6 +298,9 @@ const char PROTO_STATE_NAMES[] PROTO_ROM =
 const char PROTO_PARAM_NAMES[] PROTO_ROM =
     "sample_hz\0" "imu_div\0" "file_mb\0" "joint_zero_raw\0" "amp_deg\0" "freq_hz\0" "beta_rad\0"
     "wheel_counts_per_rev\0" "wheel_diameter_m\0" "track_width_m\0" "i2c_khz\0";
+const char PROTO_CMD_USAGE[] PROTO_ROM =
+    "\0" "\0" "\0" "[NAME]\0" "NAME VALUE\0" "\0" "TRIAL_ID\0" "\0" "[INDEX]\0" "FILE\0"
+    "FILE OFFSET LENGTH\0" "[UNIX_S]\0" "\0" "\0";
 
 #endif  // PROTO_DEFS_IMPL
 

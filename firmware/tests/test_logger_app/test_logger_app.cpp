@@ -503,7 +503,14 @@ TEST_CASE("logger_app: read gives any range of a file with its CRC-16, and refus
     CHECK(h.request("read LOG00001.BIN 0 0").err("OUT_OF_RANGE"));
     CHECK(h.request("read LOG00001.BIN 0 4097").err("OUT_OF_RANGE"));
     CHECK(h.request("read LOG00009.BIN 0 16").err("NO_FILE"));
-    CHECK(h.request("read LOG00001.BIN 0").err("BAD_ARG"));
+    CHECK(h.request("read LOG00001.BIN 0").text == "err BAD_ARG usage: read FILE OFFSET LENGTH");
+    CHECK(h.request("read ../x 0 16").text == "err BAD_ARG '../x' is not a name (1..15 of A-Z a-z 0-9 . _ -)");
+    CHECK(h.request("read LOG00001.BIN -1 16").text == "err BAD_ARG '-1' is not a whole number 0..4294967295");
+    CHECK(h.request("rm ../x").text == "err BAD_ARG '../x' is not a name (1..15 of A-Z a-z 0-9 . _ -)");
+    CHECK(h.request("rm").text == "err BAD_ARG usage: rm FILE");
+    CHECK(h.request("ls x").text == "err BAD_ARG 'x' is not a whole number 0..4294967295");
+    CHECK(h.request("start ../x").text == "err BAD_ARG '../x' is not a name (1..15 of A-Z a-z 0-9 . _ -)");
+    CHECK(h.request("set sample_hz ../x").text == "err BAD_ARG '../x' is not an integer");
     CHECK(h.request("rm LOG00009.BIN").err("NO_FILE"));
     uint32_t free_before = h.request("status").num("free_mb");
     CHECK(h.request("rm LOG00001.BIN").ok());
