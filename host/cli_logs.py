@@ -99,9 +99,19 @@ def cmd_download(args) -> int:
 def cmd_logs(args) -> int:
     if args.logs_action == "download":
         return cmd_download(args)
+    from tqdm import tqdm
+
     from host.logs import read_log
 
-    log = read_log(args.file)
+    # A bar while the reader scans (on a terminal): a long file of bad blocks takes a while.
+    with tqdm(unit="B", unit_scale=True, desc=f"scanning {args.file.name}", leave=False,
+              disable=True if args.json else None) as bar:
+
+        def progress(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+
+        log = read_log(args.file, progress=progress)
     if args.logs_action == "info":
         payload = _info_payload(args, log)
         if args.json:
