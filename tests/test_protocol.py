@@ -338,6 +338,8 @@ def test_broken_spec_is_refused(tmp_path):
              ("drive", 'type = "u32"', 'type = "u64"'),
              ("logger", 'args = ["WORD", "UINT", "UINT"]', 'args = ["UINT", "WORD"]'),
              ("logger", "word_max = 15", "word_max = 0"),
+             ("logger", 'labels = ["FILE", "OFFSET", "LENGTH"]', 'labels = ["FILE", "OFFSET"]'),
+             ("logger", 'labels = ["FILE"]', 'labels = ["file"]'),
              ("logger", "code = 11\nname = \"NO_CARD\"", "code = 12\nname = \"NO_CARD\"")]
     for which, old, new in cases:
         assert old in files[which], (which, old)

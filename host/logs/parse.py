@@ -10,7 +10,9 @@
     log.report                   # what was read, skipped, missing, dropped; checksum status
 
 Any input gives either a Log whose report says what was wrong, or a LogFormatError (no header, or a
-header that cannot be decoded). The format is docs/log-format.md.
+header that cannot be decoded). A header value the format does not allow is one of the report's problems.
+read_log(path, progress) calls progress(bytes scanned, file bytes) as the scan goes. The format is
+docs/log-format.md.
 """
 
 from __future__ import annotations
