@@ -638,3 +638,22 @@ def test_a_valid_block_among_dense_magics_is_found_at_any_offset(base):
         assert recovered(log) == ids_of(base, range(base["blocks"])), lead
         assert [s.length for s in log.report.skips] == [len(junk), len(junk)]
         assert log.report.checksum == "ok"
+
+
+@HYPOTHESIS
+@given(st.data())
+def test_dense_magics_inserted_anywhere_and_cut_at_any_length(base, data):
+    full = base["data"]
+    h = base["header_blocks"] * BLOCK_SIZE
+    at = data.draw(st.integers(h, len(full)), label="at")
+    junk = MAGIC * data.draw(st.integers(SPARSE_MAGICS - 2, 3 * SPARSE_MAGICS), label="magics")
+    junk = junk[data.draw(st.integers(0, 3), label="cut"):]
+    damaged = full[:at] + junk + full[at:]
+    damaged = damaged[:data.draw(st.integers(len(damaged) - 2 * BLOCK_SIZE, len(damaged)), label="length")]
+    log = parse_or_error(damaged)
+    assert log is not None
+    r = log.report
+    assert r.skipped_bytes + r.torn_tail_bytes + r.after_trailer_bytes + BLOCK_SIZE * r.blocks_read == len(damaged)
+    whole = set(range(base["blocks"])) - {at // BLOCK_SIZE}
+    kept = {seq for seq in whole if (seq + 1) * BLOCK_SIZE + (len(junk) if seq * BLOCK_SIZE >= at else 0) <= len(damaged)}
+    assert ids_of(base, kept) <= recovered(log)
