@@ -9,7 +9,7 @@ export PLATFORMIO_SETTING_ENABLE_TELEMETRY := No
 export PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL := 36500
 export PLATFORMIO_DISABLE_PROGRESSBAR := true
 
-.PHONY: setup debian firmware demo test bench fuzz clean
+.PHONY: setup debian firmware demo test bench fuzz generate check clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +49,24 @@ FUZZ_SECONDS ?= 60
 FUZZ_TARGETS ?=
 fuzz: $(STAMP) debian
 	$(BIN)/python tools/fuzz.py run --seconds $(FUZZ_SECONDS) $(FUZZ_TARGETS)
+
+# Every generated file from its source: the protocol headers and doc tables (the two specs), the model's right-hand
+# side (the derivation), the --rig-set table in docs/trial.md, the fuzz seed corpora, the golden logs.
+generate: $(STAMP)
+	$(BIN)/python -m host.protocol_gen
+	$(BIN)/python -m hil_sim.model.codegen
+	$(BIN)/python -m hil_sim.rig.rig_set_doc
+	$(BIN)/python tools/fuzz_seeds.py
+	$(BIN)/python tools/logfmt_tool/sample_logs.py golden
+
+# The quick checks (also .pre-commit-config.yaml): lint, formatting, and every generated file fresh.
+check: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m host.protocol_gen --check
+	$(BIN)/python -m hil_sim.model.codegen --check
+	$(BIN)/python -m hil_sim.rig.rig_set_doc --check
+	$(BIN)/python tools/fuzz_seeds.py --check
 
 bench: $(STAMP) firmware
 	$(BIN)/python benchmarks/bench_sweep.py
