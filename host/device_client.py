@@ -10,8 +10,9 @@ from host.protocol import Identify, Notice, ProtocolError, Reply
 from host.transport import SerialLine, TransportError
 
 RETRIES = 2  # re-sends of a request the board received corrupted, or (when repeatable) whose reply was lost
-# Errors a corrupted or merged request line earns: the request never ran, so it is sent again.
-TRANSPORT_ERRORS = frozenset({"BAD_CHAR", "BAD_FRAME", "BAD_CRC", "TOO_LONG"})
+# Errors a corrupted request line earns, or one that lost bytes in the board's receive buffer (OVERRUN, when another
+# program wrote to the port too): the request never ran, so it is sent again.
+TRANSPORT_ERRORS = frozenset({"BAD_CHAR", "BAD_FRAME", "BAD_CRC", "TOO_LONG", "OVERRUN"})
 
 
 class DeviceClient:
@@ -62,14 +63,16 @@ class DeviceClient:
         raw = self.line.read_line(timeout_s)
         return None if raw is None else self._parse(raw)
 
-    def _send(self, command: str, *args) -> int:
-        seq = self._next_seq()
+    def _build(self, seq: int, command: str, *args) -> bytes:
         try:
-            line = self.codec.build_request(seq, command, *args)
+            return self.codec.build_request(seq, command, *args)
         except ProtocolError as exc:
             raise self.error_class(f"cannot send '{' '.join([command, *map(str, args)])}': {exc}",
                                    error=exc.error) from None
-        self.line.write_line(line)
+
+    def _send(self, command: str, *args) -> int:
+        seq = self._next_seq()
+        self.line.write_line(self._build(seq, command, *args))
         return seq
 
     def request(self, command: str, *args, timeout_s: float | None = None) -> Reply:
@@ -94,6 +97,43 @@ class DeviceClient:
             raise self.error_class(f"the {self.board} refused '{' '.join([command, *map(str, args)])}': "
                                    f"{message.error} {message.message}".rstrip(), error=message.error)
         raise AssertionError("unreachable")
+
+    def pipeline(self, requests, timeout_s: float | None = None) -> list[Reply]:
+        """Send many requests without waiting for each reply, and return their replies in order (err replies too:
+        check `.ok`); TransportError when one does not come within timeout_s of the one before.
+
+        requests: (command, *args) tuples. Every request is built (and checked against the spec) before the first is
+        sent. The sender's rule of the protocol (docs/protocol.md, "Sending many requests"): at most the board's
+        rx_window bytes of requests are unanswered at any time, so its receive buffer always has room and no byte is
+        lost; a board whose spec gives no window gets one request at a time.
+        """
+        timeout_s = self.reply_timeout_s if timeout_s is None else timeout_s
+        window = self.codec.spec.rx_window
+        first = self._seq
+        lines = [self._build((first + 1 + i) % 256, *request) for i, request in enumerate(requests)]
+        replies: list[Reply] = []
+        unanswered: collections.deque[tuple[int, int]] = collections.deque()  # (seq, bytes) in the order sent
+        in_flight = 0
+        for line in lines:
+            while unanswered and in_flight + len(line) > window:
+                in_flight -= self._pipeline_reply(unanswered, replies, timeout_s)
+            seq = self._next_seq()
+            self.line.write_line(line)
+            unanswered.append((seq, len(line)))
+            in_flight += len(line)
+        while unanswered:
+            self._pipeline_reply(unanswered, replies, timeout_s)
+        return replies
+
+    def _pipeline_reply(self, unanswered, replies: list[Reply], timeout_s: float) -> int:
+        """Wait for the oldest unanswered request's reply, keep it; returns that request's size in bytes."""
+        seq, size = unanswered.popleft()
+        reply = self._await_reply(seq, timeout_s)
+        if reply is None:
+            raise TransportError(f"no answer from the {self.board} on {self.line.port} to request {seq:02X} "
+                                 f"within {timeout_s:g} s ({len(replies)} of a pipeline answered)")
+        replies.append(reply)
+        return size
 
     def _await_reply(self, seq: int, timeout_s: float) -> Reply | None:
         """The reply carrying seq; None at the timeout, or as soon as a garbled line carrying seq shows it was lost."""

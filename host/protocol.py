@@ -170,6 +170,7 @@ class Spec:
     path: Path
     word_max: int = 0   # longest WORD argument (0: the protocol has none)
     chunk_max: int = 0  # largest binary `read` (0: the protocol has none)
+    rx_window: int = 0  # bytes of requests a sender may have unanswered (0: one request at a time)
 
 
 FIELD_TYPES = ("u8", "u16", "u32", "i16", "i32", "float", "str", "state", "fault", "state_code", "version", "board")
@@ -228,6 +229,9 @@ def load_spec(path: Path | str = SPEC_PATH) -> Spec:
             raise SpecError(f"spec: parameter {name} default {default} is outside {lo}..{hi}")
         if p["type"] == "int" and not all(v.is_integer() for v in (lo, hi, default)):
             raise SpecError(f"spec: int parameter {name} has a non-integer min, max or default")
+        if p["type"] == "int" and not -2**24 <= lo <= hi <= 2**24:
+            # the firmware reads an int VALUE with its float parser: exact only within float32's 24-bit integers
+            raise SpecError(f"spec: int parameter {name} has a range beyond +-2^24")
         params[name] = Param(name, i, p["type"], p["unit"], lo, hi, default, p["description"], bool(p.get("live", False)))
 
     commands: dict[str, Command] = {}
@@ -266,9 +270,13 @@ def load_spec(path: Path | str = SPEC_PATH) -> Spec:
             raise SpecError(f"spec: reply message {m['name']} is not a command")
         messages[m["name"]] = Message(m["name"], m["style"], m.get("description", ""), tuple(fields))
 
+    rx_window = int(proto.get("rx_window", 0))
+    if rx_window and rx_window < int(proto["line_max"]) + 1:
+        raise SpecError(f"spec: rx_window {rx_window} does not hold one whole request (line_max + its newline)")
     return Spec(proto["name"], proto["board"], int(proto["version"]), int(proto["baud"]), int(proto["line_max"]),
                 int(proto["reply_max"]), int(proto["float_decimals"]), commands, errors, faults, states, params,
-                messages, path, int(proto.get("word_max", 0)), int(proto.get("chunk_max", 0)))
+                messages, path, int(proto.get("word_max", 0)), int(proto.get("chunk_max", 0)),
+                rx_window)
 
 
 SPEC = load_spec()

@@ -121,6 +121,8 @@ def generate_header(spec: Spec = SPEC) -> str:
         f"#define PROTO_FLOAT_DECIMALS {spec.float_decimals}   // decimals of parameter values in replies",
         f"#define PROTO_WORD_MAX {spec.word_max}       // longest WORD argument (0: none)",
         f"#define PROTO_CHUNK_MAX {spec.chunk_max}     // largest binary read (0: none)",
+        *([f"#define PROTO_RX_WINDOW {spec.rx_window}     // bytes of requests a sender may have unanswered"]
+          if spec.rx_window else []),
         "// The argument kinds this protocol's commands use (the parser compiles only what is used).",
         f"#define PROTO_USES_ARGS_WORD {int('WORD' in used)}",
         f"#define PROTO_USES_ARGS_UINT {int('UINT' in used)}",

@@ -7,6 +7,7 @@
 #include <util/atomic.h>
 
 #include "drive_pid.h"
+#include "proto_defs.h"  // PROTO_RX_WINDOW
 #include "quad_decoder.h"
 
 // Port bits of the pins (drive_hw.h); each pin's port is checked here.
@@ -30,11 +31,15 @@ static_assert(F_CPU == 16000000UL && DRIVE_HW_TICK_HZ == 1000, "Timer2 is set up
 // Serial ring buffers: the ISR owns one index of each, the main loop the other (8-bit, so reads are atomic).
 // The transmit ring holds a whole status reply (about 150 bytes): replies to the host's polls then never make the
 // main loop wait for the line, which would delay the control ticks behind them (by 3.5 ms per status with 64 bytes).
-static const uint8_t DRIVE_HW_UART_SIZE = 64;  // receive ring, a power of two
+// The receive ring holds rx_window bytes of requests (the spec's promise to a sender), so a whole request always fits.
+static const uint8_t DRIVE_HW_UART_SIZE = 128;  // receive ring, a power of two
 static const uint16_t DRIVE_HW_UART_TX_SIZE = 256;  // transmit ring: the uint8 indices wrap by themselves
+static_assert(DRIVE_HW_UART_SIZE - 1 == PROTO_RX_WINDOW, "the receive ring holds the spec's rx_window");
 static volatile uint8_t uart_rx_buf[DRIVE_HW_UART_SIZE];
 static volatile uint8_t uart_tx_buf[DRIVE_HW_UART_TX_SIZE];
 static volatile uint8_t uart_rx_head, uart_rx_tail, uart_tx_head, uart_tx_tail;
+// What the receive ring lost, counted by its ISR; the main loop takes it with interrupts off (drive_hw_uart_loss).
+static ProtoLineLoss uart_rx_loss;
 
 // Written by the encoder ISRs, read with interrupts off (ATOMIC_BLOCK is a memory barrier).
 static QuadDecoder encoder;
@@ -165,12 +170,14 @@ void drive_hw_uart_init(uint32_t baud) {
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
 
-// A received byte; dropped when the buffer is full (the protocol's line checks then reject the line).
+// A received byte: kept, or counted lost when the ring is full (and, until the main loop takes that loss, every byte
+// after it), so that no line is ever merged with another.
 ISR(USART_RX_vect) {
     uint8_t byte = UDR0;
-    uint8_t next = (uint8_t)((uart_rx_head + 1) & (DRIVE_HW_UART_SIZE - 1));
-    if (next != uart_rx_tail) {
-        uart_rx_buf[uart_rx_head] = byte;
+    uint8_t head = uart_rx_head;
+    uint8_t next = (uint8_t)((head + 1) & (DRIVE_HW_UART_SIZE - 1));
+    if (proto_line_loss_arrive(&uart_rx_loss, byte, next != uart_rx_tail)) {
+        uart_rx_buf[head] = byte;
         uart_rx_head = next;
     }
 }
@@ -207,6 +214,17 @@ uint8_t drive_hw_uart_read(void) {
     uint8_t byte = uart_rx_buf[tail];
     uart_rx_tail = (uint8_t)((tail + 1) & (DRIVE_HW_UART_SIZE - 1));
     return byte;
+}
+
+bool drive_hw_uart_loss(ProtoLineLoss* taken) {
+    bool lost = false;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        if ((uart_rx_loss.flags & PROTO_LOSS_LOST) && uart_rx_head == uart_rx_tail) {
+            proto_line_loss_take(&uart_rx_loss, taken);
+            lost = true;
+        }
+    }
+    return lost;
 }
 
 uint16_t drive_hw_current_raw(void) {

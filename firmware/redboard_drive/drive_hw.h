@@ -4,6 +4,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "proto_line.h"  // ProtoLineLoss
+
 // Pin map (reference rig, docs/wiring.md): encoder A/B on INT0/INT1, VNH5019 PWM on OC1A,
 // INA/INB direction, RUN output to the logger, status LED.
 #define DRIVE_HW_PIN_ENC_A 2    // PD2, INT0
@@ -53,7 +55,8 @@ void drive_hw_set_run(bool running);
 // call per control tick gives one fresh reading per tick without waiting.
 uint16_t drive_hw_current_raw(void);
 
-// USART0 (the USB serial link), interrupt driven with a 64-byte receive ring and a 256-byte transmit ring; 8N1, U2X.
+// USART0 (the USB serial link), interrupt driven with a 128-byte receive ring and a 256-byte transmit ring; 8N1, U2X.
+// A byte that finds the receive ring full is lost, and so is every byte after it until the loss is taken.
 void drive_hw_uart_init(uint32_t baud);
 // Queues bytes for sending; waits for room when the buffer is full (never call it from an ISR).
 void drive_hw_uart_write(const uint8_t* data, size_t len);
@@ -61,6 +64,9 @@ void drive_hw_uart_write(const uint8_t* data, size_t len);
 uint8_t drive_hw_uart_available(void);
 // The next received byte; call only when drive_hw_uart_available() > 0.
 uint8_t drive_hw_uart_read(void);
+// Once the ring is read empty: true and the loss in *taken when bytes were lost after the last byte read (the ring
+// keeps bytes again from here); false when nothing was lost.
+bool drive_hw_uart_loss(ProtoLineLoss* taken);
 
 // Read and write the parameter image in EEPROM at address 0.
 void drive_hw_eeprom_read(uint8_t* data, uint16_t len);

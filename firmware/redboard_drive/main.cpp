@@ -51,6 +51,10 @@ void loop() {
     while (drive_hw_uart_available() > 0) {
         drive_app_byte(&app, drive_hw_uart_read(), drive_hw_micros());
     }
+    ProtoLineLoss loss;
+    if (drive_hw_uart_loss(&loss)) {
+        drive_app_gap(&app, &loss);  // after every byte that came before the loss
+    }
     // Idle until the next interrupt (tick, serial byte, encoder edge) when nothing is pending. The
     // instruction after sei always runs before an interrupt, so no wake-up is lost in between.
     cli();

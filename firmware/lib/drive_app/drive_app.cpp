@@ -375,16 +375,19 @@ __attribute__((noinline)) static void drive_app_execute(DriveApp* app, const Pro
     }
 }
 
+// Answers one complete line: runs it, or writes its error. event: what ended it (proto_line_push), or
+// PROTO_LINE_LOST for a line that lost bytes (with nothing in the buffer for one that was lost whole).
 // Out of line (noinline): inlined by LTO into its one caller it compiles larger on the AVR.
-__attribute__((noinline)) void drive_app_byte(DriveApp* app, uint8_t byte, uint32_t now_us)
+__attribute__((noinline)) static void drive_app_line(DriveApp* app, uint8_t event)
 {
-    app->now_us = now_us;
-    uint8_t event = proto_line_push(&app->line, byte);
-    if (event == PROTO_LINE_NONE) {
-        return;
-    }
     ProtoRequest req;
-    uint8_t err = proto_request_parse(&req, app->line.buf, app->line.len, event == PROTO_LINE_TOO_LONG);
+    uint8_t err = proto_request_parse(&req, app->line.buf, app->line.len, event != PROTO_LINE_READY);
+    if (event == PROTO_LINE_LOST) {
+        err = PROTO_ERR_OVERRUN;  // the parse only read the seq of what came
+        if (app->line.len == 0) {
+            req.seq = PROTO_SEQ_UNKNOWN;
+        }
+    }
     if (err == PROTO_ERR_OK && proto_request_allowed(&req, app->state)) {
         drive_app_execute(app, &req);
         return;
@@ -397,4 +400,21 @@ __attribute__((noinline)) void drive_app_byte(DriveApp* app, uint8_t byte, uint3
         proto_out_state_error(&out, &req, app->state);
     }
     proto_out_end(&out);
+}
+
+void drive_app_byte(DriveApp* app, uint8_t byte, uint32_t now_us)
+{
+    app->now_us = now_us;
+    uint8_t event = proto_line_push(&app->line, byte);
+    if (event != PROTO_LINE_NONE) {
+        drive_app_line(app, event);
+    }
+}
+
+void drive_app_gap(DriveApp* app, const ProtoLineLoss* loss)
+{
+    for (uint16_t lines = proto_line_gap(&app->line, loss); lines > 0; lines--) {
+        drive_app_line(app, PROTO_LINE_LOST);
+        app->line.len = 0;  // the lines after the first were lost whole: nothing of them came
+    }
 }

@@ -89,4 +89,8 @@ void drive_app_poll(DriveApp* app);
 // One received byte; complete lines are executed and answered through drive_port_write.
 void drive_app_byte(DriveApp* app, uint8_t byte, uint32_t now_us);
 
+// Bytes the board's receive buffer lost right after the last byte given to drive_app_byte (loss: as the receiver
+// counted them): each line that lost bytes gets one `err OVERRUN` reply, now or at its end, and never runs.
+void drive_app_gap(DriveApp* app, const ProtoLineLoss* loss);
+
 #endif

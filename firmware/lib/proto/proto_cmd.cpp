@@ -18,8 +18,8 @@ static const char* proto_names(uint8_t table, uint8_t* rows) {
     }
 }
 
-// The name after the one at rom (past its NUL).
-static const char* proto_name_next(const char* rom) {
+// The name after the one at rom (past its NUL). Out of line (noinline): two callers.
+__attribute__((noinline)) static const char* proto_name_next(const char* rom) {
     while (proto_rom_byte(rom++) != '\0') {
     }
     return rom;
@@ -113,12 +113,14 @@ static bool proto_cmd_param_is_int(uint8_t param) {
 uint8_t proto_param_parse(uint8_t param, const char* text, float* value) {
     ProtoParamDef def;
     if (!proto_param_def(param, &def)) return PROTO_ERR_UNKNOWN_PARAM;
+    // An int parameter's VALUE is [+-]digits, read by the float parser: exact, as the spec keeps int ranges within
+    // +-2^24. Digits beyond every float are out of every range.
     float v;
+    bool number = proto_parse_float(text, &v);
     if (def.type == PROTO_TYPE_INT) {
-        int32_t i;
-        if (!proto_parse_int(text, &i)) return PROTO_ERR_BAD_ARG;
-        v = static_cast<float>(i);
-    } else if (!proto_parse_float(text, &v)) {
+        if (!proto_text_int(text)) return PROTO_ERR_BAD_ARG;
+        if (!number) return PROTO_ERR_OUT_OF_RANGE;
+    } else if (!number) {
         return PROTO_ERR_BAD_ARG;
     }
     if (v < def.min || v > def.max) return PROTO_ERR_OUT_OF_RANGE;
@@ -302,6 +304,11 @@ void proto_out_request_error(ProtoOut* out, const ProtoRequest* req, uint8_t err
             proto_out_u32(out, PROTO_LINE_MAX);
             PROTO_OUT_LIT(out, " bytes");
             break;
+#ifdef PROTO_RX_WINDOW  // a protocol with a receive window answers lines that overran it with OVERRUN
+        case PROTO_ERR_OVERRUN:
+            PROTO_OUT_LIT(out, "bytes lost");
+            break;
+#endif
         case PROTO_ERR_UNKNOWN_COMMAND:
             proto_out_quoted(out, req->detail);
             PROTO_OUT_LIT(out, " (try help)");

@@ -10,7 +10,7 @@
 #include "proto_rom.h"    // PROTO_ROM
 #include "proto_types.h"  // ProtoCmdDef, ProtoParamDef, ProtoArgs
 
-#define PROTO_VERSION 3
+#define PROTO_VERSION 4
 #define PROTO_BOARD "redboard_drive"
 #define PROTO_BAUD 250000UL
 #define PROTO_LINE_MAX 64       // longest request line, bytes, newline excluded
@@ -18,6 +18,7 @@
 #define PROTO_FLOAT_DECIMALS 4   // decimals of parameter values in replies
 #define PROTO_WORD_MAX 0       // longest WORD argument (0: none)
 #define PROTO_CHUNK_MAX 0     // largest binary read (0: none)
+#define PROTO_RX_WINDOW 127     // bytes of requests a sender may have unanswered
 // The argument kinds this protocol's commands use (the parser compiles only what is used).
 #define PROTO_USES_ARGS_WORD 0
 #define PROTO_USES_ARGS_UINT 0
@@ -48,7 +49,8 @@ enum ProtoErr {
     PROTO_ERR_OUT_OF_RANGE = 8,  // VALUE is outside the parameter's min..max (or `run` found the settings inconsistent).
     PROTO_ERR_BAD_STATE = 9,  // The command is not accepted in the current state.
     PROTO_ERR_SAVE_FAILED = 10,  // The EEPROM did not read back what was written.
-    PROTO_ERR_COUNT = 11
+    PROTO_ERR_OVERRUN = 11,  // Bytes of the line were lost: they arrived while the receive buffer was full (more than rx_win...
+    PROTO_ERR_COUNT = 12
 };
 
 enum ProtoFault {
@@ -236,7 +238,7 @@ const char PROTO_CMD_NAMES[] PROTO_ROM =
     "help\0" "id\0" "status\0" "get\0" "set\0" "save\0" "calibrate\0" "run\0" "stop\0" "telemetry\0";
 const char PROTO_ERR_NAMES[] PROTO_ROM =
     "OK\0" "BAD_CHAR\0" "BAD_FRAME\0" "BAD_CRC\0" "TOO_LONG\0" "UNKNOWN_COMMAND\0" "BAD_ARG\0"
-    "UNKNOWN_PARAM\0" "OUT_OF_RANGE\0" "BAD_STATE\0" "SAVE_FAILED\0";
+    "UNKNOWN_PARAM\0" "OUT_OF_RANGE\0" "BAD_STATE\0" "SAVE_FAILED\0" "OVERRUN\0";
 const char PROTO_FAULT_NAMES[] PROTO_ROM =
     "NONE\0" "ENCODER_DISCONNECTED\0" "STOP_NOT_FOUND_POS\0" "STOP_NOT_FOUND_NEG\0"
     "SPAN_TOO_SMALL\0" "SPAN_TOO_LARGE\0" "STALL_DURING_RUN\0" "CENTER_NOT_REACHED\0"

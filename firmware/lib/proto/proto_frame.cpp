@@ -98,9 +98,12 @@ void proto_out_u32(ProtoOut* out, uint32_t v) {
     proto_out_mem(out, tmp, proto_format_u32(tmp, sizeof tmp, v));
 }
 
+// The sign, then the magnitude through proto_out_u32 (one digit writer for both).
 void proto_out_i32(ProtoOut* out, int32_t v) {
-    char tmp[12];
-    proto_out_mem(out, tmp, proto_format_i32(tmp, sizeof tmp, v));
+    if (v < 0) {
+        proto_out_char(out, '-');
+    }
+    proto_out_u32(out, v < 0 ? 0u - static_cast<uint32_t>(v) : static_cast<uint32_t>(v));
 }
 
 void proto_out_float(ProtoOut* out, float v, uint8_t decimals) {

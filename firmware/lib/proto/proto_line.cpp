@@ -1,4 +1,5 @@
-// Line assembler: keeps at most cap bytes of a line, reports overlong lines once, at their end.
+// Line assembler: keeps at most cap bytes of a line, reports overlong lines once, at their end, and lines that lost
+// bytes before they arrived (proto_line_gap) whole, at their end.
 #include "proto_line.h"
 
 // Binds the buffer and empties the assembler.
@@ -11,25 +12,31 @@ void proto_line_init(ProtoLine* line, char* buf, uint16_t cap) {
     buf[0] = '\0';
 }
 
-// Feeds one byte: stores it, drops it (overlong line) or ends the line at CR/LF.
-uint8_t proto_line_push(ProtoLine* line, uint8_t byte) {
+// Starts the next line after an event (marked lost when the event said so). Out of line (noinline): two callers.
+__attribute__((noinline)) static void proto_line_restart(ProtoLine* line) {
     if (line->done) {
         line->len = 0;
-        line->overflow = 0;
+        line->overflow = line->done & PROTO_LINE_GAP;
         line->done = 0;
     }
+}
+
+// Feeds one byte: stores it, drops it (overlong line) or ends the line at CR/LF.
+uint8_t proto_line_push(ProtoLine* line, uint8_t byte) {
+    proto_line_restart(line);
     if (byte == '\r' || byte == '\n') {
-        if (line->len == 0 && !line->overflow) {
+        uint8_t overflow = line->overflow;
+        if (line->len == 0 && !overflow) {
             return PROTO_LINE_NONE;
         }
         line->buf[line->len] = '\0';
         line->done = 1;
-        return line->overflow ? PROTO_LINE_TOO_LONG : PROTO_LINE_READY;
+        return overflow & PROTO_LINE_GAP ? PROTO_LINE_LOST : overflow ? PROTO_LINE_TOO_LONG : PROTO_LINE_READY;
     }
     if (line->len < line->cap) {
         line->buf[line->len++] = static_cast<char>(byte);
     } else {
-        line->overflow = 1;
+        line->overflow |= PROTO_LINE_CUT;
     }
     return PROTO_LINE_NONE;
 }
@@ -37,4 +44,17 @@ uint8_t proto_line_push(ProtoLine* line, uint8_t byte) {
 // True when the completed line starts with '$'.
 bool proto_line_framed(const ProtoLine* line) {
     return line->len > 0 && line->buf[0] == '$';
+}
+
+// Ends the line in progress as lost when a line end was among the lost bytes, else marks it lost.
+uint16_t proto_line_gap(ProtoLine* line, const ProtoLineLoss* loss) {
+    proto_line_restart(line);
+    uint8_t tail = loss->flags & PROTO_LOSS_TAIL ? PROTO_LINE_GAP : 0;
+    if (loss->lines_ended == 0) {
+        line->overflow |= tail;
+        return 0;
+    }
+    line->buf[line->len] = '\0';
+    line->done = 1 | tail;
+    return loss->lines_ended;
 }

@@ -52,8 +52,8 @@ bool proto_text_equal(const char* a, const char* b) {
     return *a == '\0' && *b == '\0';
 }
 
-// 10^n in float, exact for n <= 10 (each product is representable).
-static float proto_text_pow10(uint8_t n) {
+// 10^n in float, exact for n <= 10 (each product is representable). Out of line (noinline): three callers.
+__attribute__((noinline)) static float proto_text_pow10(uint8_t n) {
     float v = 1.0f;
     while (n--) {
         v *= 10.0f;
@@ -170,6 +170,21 @@ bool proto_text_word(const char* text, size_t max_len) {
     return n > 0;
 }
 
+bool proto_text_int(const char* text) {
+    if (*text == '+' || *text == '-') {
+        text++;
+    }
+    if (*text == '\0') {
+        return false;
+    }
+    for (; *text; text++) {
+        if (*text < '0' || *text > '9') {
+            return false;
+        }
+    }
+    return true;
+}
+
 bool proto_parse_int(const char* text, int32_t* value) {
     const char* p = text;
     bool negative = false;
@@ -199,8 +214,9 @@ bool proto_parse_int(const char* text, int32_t* value) {
     return true;
 }
 
-// Copies text into out if it fits with its NUL; returns its length or 0.
-static size_t proto_text_put(char* out, size_t cap, const char* text, size_t len) {
+// Copies text into out if it fits with its NUL; returns its length or 0. Out of line (noinline): the formatters
+// share it.
+__attribute__((noinline)) static size_t proto_text_put(char* out, size_t cap, const char* text, size_t len) {
     if (len + 1 > cap) {
         return 0;
     }
@@ -209,8 +225,9 @@ static size_t proto_text_put(char* out, size_t cap, const char* text, size_t len
     return len;
 }
 
-// Writes digits of v right-aligned ending at end (exclusive); returns the first digit's position.
-static char* proto_text_digits(char* end, uint32_t v, uint8_t min_digits) {
+// Writes digits of v right-aligned ending at end (exclusive); returns the first digit's position. Out of line
+// (noinline): the float and the integer formatters share it.
+__attribute__((noinline)) static char* proto_text_digits(char* end, uint32_t v, uint8_t min_digits) {
     uint8_t n = 0;
     do {
         *--end = static_cast<char>('0' + v % 10u);

@@ -22,6 +22,9 @@ bool proto_parse_float(const char* text, float* value);
 // Parses [+-]digits into an int32; magnitudes beyond int32 saturate (a range check rejects them).
 bool proto_parse_int(const char* text, int32_t* value);
 
+// True when text is [+-]digits (an int parameter's VALUE; proto_param_parse reads it with proto_parse_float).
+bool proto_text_int(const char* text);
+
 // Parses digits (no sign) into a uint32; false on anything else or a value beyond 4294967295.
 bool proto_parse_u32(const char* text, uint32_t* value);
 
