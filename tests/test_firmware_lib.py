@@ -31,8 +31,9 @@ LOGGER_SPEC = {"logger_app"}
 BOTH_SPECS = {"params": "atmega2560"}
 PRESENT = [name for name in LIBRARIES if (LIB / name).is_dir()]
 PROTO_SOURCES = sorted(PROTO.glob("*.cpp"))
-# Host tests of the protocol library's CRC live with the core's (the rest of proto: firmware/tests_proto).
-EXTRA_TESTS = {"core": ["test_crc16.cpp"]}
+# Host tests of the protocol library's CRC and of its line assembler's receive-overflow handling live with the core's (the
+# rest of proto: firmware/tests_proto).
+EXTRA_TESTS = {"core": ["test_crc16.cpp", "test_proto_line.cpp"]}
 
 
 def _sources(name):

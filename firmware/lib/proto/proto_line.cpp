@@ -33,6 +33,9 @@ uint8_t proto_line_push(ProtoLine* line, uint8_t byte) {
         line->done = 1;
         return overflow & PROTO_LINE_GAP ? PROTO_LINE_LOST : overflow ? PROTO_LINE_TOO_LONG : PROTO_LINE_READY;
     }
+    if (line->overflow & PROTO_LINE_GAP) {
+        return PROTO_LINE_NONE;  // a line that lost bytes keeps only what came before the loss (its seq, if framed)
+    }
     if (line->len < line->cap) {
         line->buf[line->len++] = static_cast<char>(byte);
     } else {

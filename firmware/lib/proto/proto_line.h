@@ -12,6 +12,7 @@ enum ProtoLineEvent {
     PROTO_LINE_READY = 1,     // buf holds a whole line (NUL-terminated, no CR/LF), len its length
     PROTO_LINE_TOO_LONG = 2,  // the line exceeded cap: buf holds its first cap bytes, the rest was dropped
     PROTO_LINE_LOST = 3,      // bytes of the line were lost before they reached the assembler: buf holds what came
+                              // before the loss (nothing when its head was lost)
 };
 
 // '\r' and '\n' both end a line; empty lines are skipped, so "\r\n" ends one line, not two.
