@@ -25,7 +25,6 @@ static_assert(DRIVE_HW_PIN_RUN < 8 && DRIVE_HW_PIN_INA < 8, "RUN and INA are on 
 static_assert(DRIVE_HW_PIN_INB >= 8 && DRIVE_HW_PIN_LED >= 8 && DRIVE_HW_PIN_LED <= 13, "INB and LED are on port B");
 
 static const uint8_t DRIVE_HW_TICK_COUNTS = 250;  // Timer2 counts per tick
-static const uint8_t DRIVE_HW_US_PER_COUNT = 4;    // prescaler 64 at 16 MHz
 static_assert(F_CPU == 16000000UL && DRIVE_HW_TICK_HZ == 1000, "Timer2 is set up for a 1 kHz tick at 16 MHz");
 
 // Serial ring buffers: the ISR owns one index of each, the main loop the other (8-bit, so reads are atomic).
@@ -118,21 +117,6 @@ uint32_t drive_hw_ticks(void) {
     uint32_t value;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { value = tick_count; }
     return value;
-}
-
-uint32_t drive_hw_micros(void) {
-    uint32_t ticks;
-    uint8_t count;
-    bool pending;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-        ticks = tick_count;
-        count = TCNT2;
-        pending = TIFR2 & _BV(OCF2A);  // a tick whose interrupt has not run yet
-    }
-    if (pending && count < (DRIVE_HW_TICK_COUNTS / 2)) {
-        ticks++;  // TCNT2 has wrapped since that match
-    }
-    return ticks * (1000000UL / DRIVE_HW_TICK_HZ) + count * DRIVE_HW_US_PER_COUNT;
 }
 
 void drive_hw_set_busy(bool busy) {

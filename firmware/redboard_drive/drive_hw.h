@@ -41,9 +41,6 @@ uint16_t drive_hw_encoder_errors(void);
 // Control ticks elapsed since start (1 kHz), read atomically.
 uint32_t drive_hw_ticks(void);
 
-// Microseconds since drive_hw_init from the tick timer (4 us steps, wraps after 71.6 minutes like micros()).
-uint32_t drive_hw_micros(void);
-
 // Mark the start and the end of a control step on the BUSY pin.
 void drive_hw_set_busy(bool busy);
 

@@ -27,13 +27,13 @@ void setup() {
     drive_hw_uart_init(PROTO_BAUD);
     uint8_t image[PARAM_TABLE_IMAGE_SIZE];
     drive_hw_eeprom_read(image, sizeof(image));
-    drive_app_init(&app, image, sizeof(image), drive_hw_micros(), DRIVE_BUILD_ID);
+    drive_app_init(&app, image, sizeof(image), 0, DRIVE_BUILD_ID);
 }
 
 void loop() {
     static uint32_t ticks_done;
-    // Control ticks first: each is 1 ms of Timer2, stamped with its own time (ticks x 1000 us, on the
-    // same clock as drive_hw_micros); the loop catches up if a reply took long.
+    // Control ticks first: each is 1 ms of Timer2, stamped with its own time (ticks x 1000 us); the loop
+    // catches up if a reply took long. Requests are stamped with the last tick's time: the control's clock.
     uint32_t ticks = drive_hw_ticks();
     bool ticked = ticks_done != ticks;
     while (ticks_done != ticks) {
@@ -49,7 +49,7 @@ void loop() {
         drive_app_poll(&app);
     }
     while (drive_hw_uart_available() > 0) {
-        drive_app_byte(&app, drive_hw_uart_read(), drive_hw_micros());
+        drive_app_byte(&app, drive_hw_uart_read(), ticks_done * DRIVE_APP_TICK_US);  // the last tick's time
     }
     ProtoLineLoss loss;
     if (drive_hw_uart_loss(&loss)) {
@@ -69,7 +69,7 @@ void loop() {
 }
 
 // Replaces the Arduino core's main(): its init() sets up Timer0 for millis()/micros() and the ADC,
-// neither used here (drive_hw_micros counts Timer2). drive_hw_init enables the interrupts.
+// neither used here (Timer2's tick is the clock). drive_hw_init enables the interrupts.
 int main(void) {
     setup();
     for (;;) {
