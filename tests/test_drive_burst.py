@@ -90,3 +90,12 @@ def test_pipelined_requests_within_the_window_lose_nothing():
         assert pipelined_s < one_by_one_s
         mixed = client.pipeline([("status",), ("get",), ("set", "freq_hz", 1.25), ("get", "freq_hz"), ("id",)] * 20)
         assert all(r.ok for r in mixed) and [r.fields["freq_hz"] for r in mixed[3::5]] == [1.25] * 20
+
+
+def test_the_status_burst_of_the_issue_gets_200_replies():
+    # Issue 11 found 13 replies and 20 UNKNOWN_COMMAND for these 200 lines: pieces of lines merged and ran.
+    with open_drive(None, "virtual", []) as session:
+        session.client.line.write_line(b"status\n" * 200)
+        replies = _replies(session.client.line, 200)
+        assert all((r.ok and r.command == "status") or r.error == "OVERRUN" for r in replies), replies
+        assert any(r.ok for r in replies) and any(not r.ok for r in replies)
