@@ -419,8 +419,9 @@ def _strip(line: bytes) -> bytes:
 
 
 def frame_seq(line: bytes) -> int | str | None:
-    """The seq a reply to this line carries (proto_frame_seq): None if plain, the hex seq, else '??'."""
-    if not line.startswith(b"$"):
+    """The seq a reply to this line carries (proto_frame_seq): None if plain, the hex seq, else '??' (also for no bytes
+    at all: a line the drive lost whole)."""
+    if line and not line.startswith(b"$"):
         return None
     digits = line[1:3]
     if len(digits) == 2 and all(c in b"0123456789ABCDEFabcdef" for c in digits):

@@ -200,15 +200,14 @@ uint8_t drive_hw_uart_read(void) {
     return byte;
 }
 
-bool drive_hw_uart_loss(ProtoLineLoss* taken) {
-    bool lost = false;
+ProtoLineLoss drive_hw_uart_loss(void) {
+    ProtoLineLoss taken = {0, 0};
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
         if ((uart_rx_loss.flags & PROTO_LOSS_LOST) && uart_rx_head == uart_rx_tail) {
-            proto_line_loss_take(&uart_rx_loss, taken);
-            lost = true;
+            proto_line_loss_take(&uart_rx_loss, &taken);
         }
     }
-    return lost;
+    return taken;
 }
 
 uint16_t drive_hw_current_raw(void) {

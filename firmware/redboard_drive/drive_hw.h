@@ -61,9 +61,9 @@ void drive_hw_uart_write(const uint8_t* data, size_t len);
 uint8_t drive_hw_uart_available(void);
 // The next received byte; call only when drive_hw_uart_available() > 0.
 uint8_t drive_hw_uart_read(void);
-// Once the ring is read empty: true and the loss in *taken when bytes were lost after the last byte read (the ring
-// keeps bytes again from here); false when nothing was lost.
-bool drive_hw_uart_loss(ProtoLineLoss* taken);
+// Once the ring is read empty: the bytes lost after the last byte read (flags 0: none), for drive_app_gap; the ring
+// keeps bytes again from here.
+ProtoLineLoss drive_hw_uart_loss(void);
 
 // Read and write the parameter image in EEPROM at address 0.
 void drive_hw_eeprom_read(uint8_t* data, uint16_t len);

@@ -51,8 +51,8 @@ void loop() {
     while (drive_hw_uart_available() > 0) {
         drive_app_byte(&app, drive_hw_uart_read(), ticks_done * DRIVE_APP_TICK_US);  // the last tick's time
     }
-    ProtoLineLoss loss;
-    if (drive_hw_uart_loss(&loss)) {
+    ProtoLineLoss loss = drive_hw_uart_loss();
+    if (loss.flags) {
         drive_app_gap(&app, &loss);  // after every byte that came before the loss
     }
     // Idle until the next interrupt (tick, serial byte, encoder edge) when nothing is pending. The

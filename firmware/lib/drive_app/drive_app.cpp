@@ -384,9 +384,6 @@ __attribute__((noinline)) static void drive_app_line(DriveApp* app, uint8_t even
     uint8_t err = proto_request_parse(&req, app->line.buf, app->line.len, event != PROTO_LINE_READY);
     if (event == PROTO_LINE_LOST) {
         err = PROTO_ERR_OVERRUN;  // the parse only read the seq of what came
-        if (app->line.len == 0) {
-            req.seq = PROTO_SEQ_UNKNOWN;
-        }
     }
     if (err == PROTO_ERR_OK && proto_request_allowed(&req, app->state)) {
         drive_app_execute(app, &req);

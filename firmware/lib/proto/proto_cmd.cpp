@@ -6,6 +6,9 @@
 
 #include "proto_text.h"
 
+#define PROTO_CMD_STR_(x) #x
+#define PROTO_CMD_STR(x) PROTO_CMD_STR_(x)  // a number macro's digits as a string literal
+
 // A packed name table (names in code order, each ended by a NUL) and its name count; NULL, 0 when unknown.
 static const char* proto_names(uint8_t table, uint8_t* rows) {
     switch (table) {
@@ -116,13 +119,9 @@ uint8_t proto_param_parse(uint8_t param, const char* text, float* value) {
     // An int parameter's VALUE is [+-]digits, read by the float parser: exact, as the spec keeps int ranges within
     // +-2^24. Digits beyond every float are out of every range.
     float v;
-    bool number = proto_parse_float(text, &v);
-    if (def.type == PROTO_TYPE_INT) {
-        if (!proto_text_int(text)) return PROTO_ERR_BAD_ARG;
-        if (!number) return PROTO_ERR_OUT_OF_RANGE;
-    } else if (!number) {
-        return PROTO_ERR_BAD_ARG;
-    }
+    bool is_int = def.type == PROTO_TYPE_INT;
+    if (is_int && !proto_text_int(text)) return PROTO_ERR_BAD_ARG;
+    if (!proto_parse_float(text, &v)) return is_int ? PROTO_ERR_OUT_OF_RANGE : PROTO_ERR_BAD_ARG;
     if (v < def.min || v > def.max) return PROTO_ERR_OUT_OF_RANGE;
     *value = v;
     return PROTO_ERR_OK;
@@ -300,9 +299,7 @@ void proto_out_request_error(ProtoOut* out, const ProtoRequest* req, uint8_t err
             proto_out_hex16(out, req->crc);
             break;
         case PROTO_ERR_TOO_LONG:
-            PROTO_OUT_LIT(out, "max ");
-            proto_out_u32(out, PROTO_LINE_MAX);
-            PROTO_OUT_LIT(out, " bytes");
+            PROTO_OUT_LIT(out, "max " PROTO_CMD_STR(PROTO_LINE_MAX) " bytes");
             break;
 #ifdef PROTO_RX_WINDOW  // a protocol with a receive window answers lines that overran it with OVERRUN
         case PROTO_ERR_OVERRUN:

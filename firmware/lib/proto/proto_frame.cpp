@@ -30,10 +30,10 @@ static int8_t proto_frame_hex(char c) {
 
 // The seq a reply to this line must echo.
 int16_t proto_frame_seq(const char* line, size_t len) {
-    if (len == 0 || line[0] != '$') {
+    if (len > 0 && line[0] != '$') {
         return PROTO_SEQ_PLAIN;
     }
-    if (len < 3) {
+    if (len < 3) {  // also nothing at all: a line lost whole
         return PROTO_SEQ_UNKNOWN;
     }
     int8_t hi = proto_frame_hex(line[1]);

@@ -34,7 +34,8 @@ enum ProtoFrameResult {
 uint8_t proto_frame_parse(const char* line, size_t len, ProtoFrame* frame);
 
 // The seq a reply to this line must carry: PLAIN for plain lines, the two hex digits after '$'
-// if readable, else UNKNOWN. Works on a truncated (overlong) line too.
+// if readable, else UNKNOWN (also for no bytes at all: a line lost whole). Works on a truncated
+// (overlong) line too.
 int16_t proto_frame_seq(const char* line, size_t len);
 
 // Output sink: called with consecutive pieces of the line being written.

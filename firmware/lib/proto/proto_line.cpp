@@ -2,6 +2,9 @@
 // bytes before they arrived (proto_line_gap) whole, at their end.
 #include "proto_line.h"
 
+static_assert(PROTO_LINE_READY + PROTO_LINE_CUT == PROTO_LINE_TOO_LONG, "an event is READY + the overflow bits");
+static_assert(PROTO_LOSS_TAIL == PROTO_LINE_GAP, "a lost head marks the next line with the loss's own bit");
+
 // Binds the buffer and empties the assembler.
 void proto_line_init(ProtoLine* line, char* buf, uint16_t cap) {
     line->buf = buf;
@@ -31,7 +34,7 @@ uint8_t proto_line_push(ProtoLine* line, uint8_t byte) {
         }
         line->buf[line->len] = '\0';
         line->done = 1;
-        return overflow & PROTO_LINE_GAP ? PROTO_LINE_LOST : overflow ? PROTO_LINE_TOO_LONG : PROTO_LINE_READY;
+        return static_cast<uint8_t>(overflow >= PROTO_LINE_GAP ? PROTO_LINE_LOST : PROTO_LINE_READY + overflow);
     }
     if (line->overflow & PROTO_LINE_GAP) {
         return PROTO_LINE_NONE;  // a line that lost bytes keeps only what came before the loss (its seq, if framed)
@@ -52,12 +55,11 @@ bool proto_line_framed(const ProtoLine* line) {
 // Ends the line in progress as lost when a line end was among the lost bytes, else marks it lost.
 uint16_t proto_line_gap(ProtoLine* line, const ProtoLineLoss* loss) {
     proto_line_restart(line);
-    uint8_t tail = loss->flags & PROTO_LOSS_TAIL ? PROTO_LINE_GAP : 0;
+    uint8_t tail = loss->flags & PROTO_LOSS_TAIL;  // PROTO_LINE_GAP when set
     if (loss->lines_ended == 0) {
         line->overflow |= tail;
         return 0;
     }
-    line->buf[line->len] = '\0';
     line->done = 1 | tail;
     return loss->lines_ended;
 }

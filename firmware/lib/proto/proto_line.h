@@ -78,8 +78,8 @@ static inline void proto_line_loss_take(ProtoLineLoss* loss, ProtoLineLoss* take
 }
 
 // Bytes were lost right after the last byte pushed (loss: as taken). Returns how many lines ended lost there, each to
-// be answered as a PROTO_LINE_LOST event: the first is the line in progress (buf holds the part that came, len may be
-// 0), the others were lost whole. The line after them starts marked lost when PROTO_LOSS_TAIL says its head was lost.
+// be answered as a PROTO_LINE_LOST event: the first is the line in progress (buf holds the len bytes that came, not
+// NUL-terminated; len may be 0), the others were lost whole. The line after them starts marked lost when PROTO_LOSS_TAIL says its head was lost.
 uint16_t proto_line_gap(ProtoLine* line, const ProtoLineLoss* loss);
 
 #endif
