@@ -7,6 +7,7 @@
 #include <util/atomic.h>
 
 #include "drive_pid.h"
+#include "proto_defs.h"  // PROTO_RX_WINDOW
 #include "quad_decoder.h"
 
 // Port bits of the pins (drive_hw.h); each pin's port is checked here.
@@ -24,17 +25,20 @@ static_assert(DRIVE_HW_PIN_RUN < 8 && DRIVE_HW_PIN_INA < 8, "RUN and INA are on 
 static_assert(DRIVE_HW_PIN_INB >= 8 && DRIVE_HW_PIN_LED >= 8 && DRIVE_HW_PIN_LED <= 13, "INB and LED are on port B");
 
 static const uint8_t DRIVE_HW_TICK_COUNTS = 250;  // Timer2 counts per tick
-static const uint8_t DRIVE_HW_US_PER_COUNT = 4;    // prescaler 64 at 16 MHz
 static_assert(F_CPU == 16000000UL && DRIVE_HW_TICK_HZ == 1000, "Timer2 is set up for a 1 kHz tick at 16 MHz");
 
 // Serial ring buffers: the ISR owns one index of each, the main loop the other (8-bit, so reads are atomic).
 // The transmit ring holds a whole status reply (about 150 bytes): replies to the host's polls then never make the
 // main loop wait for the line, which would delay the control ticks behind them (by 3.5 ms per status with 64 bytes).
-static const uint8_t DRIVE_HW_UART_SIZE = 64;  // receive ring, a power of two
+// The receive ring holds rx_window bytes of requests (the spec's promise to a sender), so a whole request always fits.
+static const uint8_t DRIVE_HW_UART_SIZE = 128;  // receive ring, a power of two
 static const uint16_t DRIVE_HW_UART_TX_SIZE = 256;  // transmit ring: the uint8 indices wrap by themselves
+static_assert(DRIVE_HW_UART_SIZE - 1 == PROTO_RX_WINDOW, "the receive ring holds the spec's rx_window");
 static volatile uint8_t uart_rx_buf[DRIVE_HW_UART_SIZE];
 static volatile uint8_t uart_tx_buf[DRIVE_HW_UART_TX_SIZE];
 static volatile uint8_t uart_rx_head, uart_rx_tail, uart_tx_head, uart_tx_tail;
+// What the receive ring lost, counted by its ISR; the main loop takes it with interrupts off (drive_hw_uart_loss).
+static ProtoLineLoss uart_rx_loss;
 
 // Written by the encoder ISRs, read with interrupts off (ATOMIC_BLOCK is a memory barrier).
 static QuadDecoder encoder;
@@ -115,21 +119,6 @@ uint32_t drive_hw_ticks(void) {
     return value;
 }
 
-uint32_t drive_hw_micros(void) {
-    uint32_t ticks;
-    uint8_t count;
-    bool pending;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-        ticks = tick_count;
-        count = TCNT2;
-        pending = TIFR2 & _BV(OCF2A);  // a tick whose interrupt has not run yet
-    }
-    if (pending && count < (DRIVE_HW_TICK_COUNTS / 2)) {
-        ticks++;  // TCNT2 has wrapped since that match
-    }
-    return ticks * (1000000UL / DRIVE_HW_TICK_HZ) + count * DRIVE_HW_US_PER_COUNT;
-}
-
 void drive_hw_set_busy(bool busy) {
     if (busy) {
         PORTD |= DRIVE_HW_BUSY_BIT;
@@ -165,12 +154,14 @@ void drive_hw_uart_init(uint32_t baud) {
     UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
 }
 
-// A received byte; dropped when the buffer is full (the protocol's line checks then reject the line).
+// A received byte: kept, or counted lost when the ring is full (and, until the main loop takes that loss, every byte
+// after it), so that no line is ever merged with another.
 ISR(USART_RX_vect) {
     uint8_t byte = UDR0;
-    uint8_t next = (uint8_t)((uart_rx_head + 1) & (DRIVE_HW_UART_SIZE - 1));
-    if (next != uart_rx_tail) {
-        uart_rx_buf[uart_rx_head] = byte;
+    uint8_t head = uart_rx_head;
+    uint8_t next = (uint8_t)((head + 1) & (DRIVE_HW_UART_SIZE - 1));
+    if (proto_line_loss_arrive(&uart_rx_loss, byte, next != uart_rx_tail)) {
+        uart_rx_buf[head] = byte;
         uart_rx_head = next;
     }
 }
@@ -207,6 +198,16 @@ uint8_t drive_hw_uart_read(void) {
     uint8_t byte = uart_rx_buf[tail];
     uart_rx_tail = (uint8_t)((tail + 1) & (DRIVE_HW_UART_SIZE - 1));
     return byte;
+}
+
+ProtoLineLoss drive_hw_uart_loss(void) {
+    ProtoLineLoss taken = {0, 0};
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        if ((uart_rx_loss.flags & PROTO_LOSS_LOST) && uart_rx_head == uart_rx_tail) {
+            proto_line_loss_take(&uart_rx_loss, &taken);
+        }
+    }
+    return taken;
 }
 
 uint16_t drive_hw_current_raw(void) {
