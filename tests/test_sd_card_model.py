@@ -767,3 +767,73 @@ def test_faults_can_be_cleared_and_unknown_faults_ignored(image, card, host):
     card.set_fault(FAULT_NONE)
     assert host.write_block(1, pattern(141)) == 0x05
     assert card.blocks_written == 2
+
+
+# ---- stalls ---------------------------------------------------------------------------------------------------------
+
+
+def multi_write_busy(host, first_block: int, blocks: list[bytes]) -> list[int]:
+    """A CMD25 of the blocks; each block's busy in cycles, from its data response to the first ready byte."""
+    assert host.command(25, first_block) == 0x00
+    busy = []
+    for data in blocks:
+        assert host.send_data(0xFC, data) == 0x05
+        response_cycle = host.cycle - CYCLES_PER_BYTE
+        _, ready_cycle = host.wait_not_busy(limit=1_000_000)
+        busy.append(ready_cycle - response_cycle)
+    host.xfer(0xFD)
+    host.xfer()
+    host.wait_not_busy()
+    return busy
+
+
+def test_every_nth_block_stalls_and_its_data_arrives_intact(image, card, host):
+    host.init()
+    card.set_busy_cycles(3000)
+    card.set_stall(4_000_000, every=3)  # 250 ms at 16 MHz, the SD spec's longest SDHC write busy
+    blocks = [pattern(200 + i) for i in range(7)]
+    busy = multi_write_busy(host, 400, blocks)
+    stalled = [i for i, b in enumerate(busy) if b >= 4_000_000]
+    assert stalled == [2, 5]  # the 3rd and the 6th block
+    assert all(3000 <= b < 3000 + 2 * CYCLES_PER_BYTE for i, b in enumerate(busy) if i not in stalled)
+    assert all(b < 4_000_000 + 2 * CYCLES_PER_BYTE for b in busy)
+    assert card.stalls == 2
+    assert [file_block(image, 400 + i) for i in range(7)] == blocks
+    assert card.blocks_written == 7
+
+
+def test_random_stalls_are_the_same_for_the_same_seed(tmp_path):
+    def stalled_blocks(seed: int) -> list[int]:
+        path = create_image(tmp_path / f"card{seed}.img", IMAGE_BYTES)
+        with SdCardModel(path) as card:
+            host = SpiHost(card)
+            host.init()
+            card.set_stall(20_000, chance=0.25, seed=seed)
+            busy = multi_write_busy(host, 10, [pattern(i) for i in range(200)])
+            assert card.stalls == sum(b >= 20_000 for b in busy)
+            return [i for i, b in enumerate(busy) if b >= 20_000]
+
+    first = stalled_blocks(7)
+    assert stalled_blocks(7) == first
+    assert 25 <= len(first) <= 75  # about a quarter of 200
+    assert stalled_blocks(8) != first
+
+
+def test_stall_next_stalls_one_block_and_a_power_cut_in_it_loses_that_block(image, card, host):
+    host.init()
+    card.set_busy_cycles(2000)
+    old = file_block(image, 61)
+    assert multi_write_busy(host, 60, [pattern(300)])[0] < 2000 + 2 * CYCLES_PER_BYTE
+    card.stall_next(1_000_000)
+    assert host.command(24, 61) == 0x00
+    assert host.send_data(0xFE, pattern(301)) == 0x05
+    stall_from = host.cycle - CYCLES_PER_BYTE
+    assert card.stalls == 1 and abs(card.last_stall_cycle - stall_from) <= CYCLES_PER_BYTE
+    host.cycle += 900_000
+    assert host.xfer() == 0x00  # still busy 900,000 cycles later
+    card.power_off()  # the block being programmed is lost, as in any busy time
+    card.power_on()
+    assert file_block(image, 61) == old
+    host.init()
+    assert host.write_block(62, pattern(302)) == 0x05  # the next block: no stall
+    assert card.stalls == 1

@@ -77,6 +77,15 @@ struct SdCard {
     int fault;
     uint32_t limit_block;
 
+    // stalls: some data blocks' busy lasts stall_cycles (sd_card_set_stall, sd_card_stall_next)
+    uint64_t stall_cycles;
+    uint32_t stall_every;   // every stall_every-th data block taken stalls (0: none)
+    uint32_t stall_chance;  // ... and each with probability stall_chance / 2^32, from a seeded generator
+    uint64_t stall_rng;
+    uint64_t stall_next;    // the next data block stalls this long (0: not asked)
+    uint64_t data_blocks;   // data blocks taken (the data response "accepted")
+    uint64_t stalls, last_stall_cycle;
+
     // power, mode and SD state machine
     uint8_t powered;
     uint8_t selected;
@@ -636,6 +645,28 @@ static inline int sd_rx_command(SdCard *c, uint8_t mosi) {
     return 1;
 }
 
+// splitmix64: the stall generator's next 64 bits (the same sequence for the same seed on every machine).
+static uint64_t sd_stall_random(SdCard *c) {
+    uint64_t z = (c->stall_rng += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+// The busy time of the data block just taken: busy_cycles, or a stall's length when the pattern picks this block.
+static uint64_t sd_block_busy(SdCard *c) {
+    uint64_t n = ++c->data_blocks;
+    uint64_t stall = c->stall_next;
+    c->stall_next = 0;
+    if (c->stall_every && n % c->stall_every == 0 && c->stall_cycles > stall) stall = c->stall_cycles;
+    if (c->stall_chance && (uint32_t)(sd_stall_random(c) >> 32) < c->stall_chance && c->stall_cycles > stall)
+        stall = c->stall_cycles;
+    if (stall == 0) return c->busy_cycles;
+    c->stalls++;
+    c->last_stall_cycle = c->now;
+    return stall > c->busy_cycles ? stall : c->busy_cycles;
+}
+
 // A written block and its CRC are in: answer with the data response token, then program it during busy.
 static void sd_block_received(SdCard *c) {
     uint64_t block = c->wr_block++;
@@ -656,7 +687,7 @@ static void sd_block_received(SdCard *c) {
     } else {
         token = SD_DATA_ACCEPTED;
     }
-    sd_respond_busy(c, token, 0, c->busy_cycles, 0, after);
+    sd_respond_busy(c, token, 0, token == SD_DATA_ACCEPTED ? sd_block_busy(c) : c->busy_cycles, 0, after);
     if (token == SD_DATA_ACCEPTED) {
         c->pending = SD_PG_BLOCK;
         c->pg_block = block;
@@ -883,6 +914,19 @@ void sd_card_set_busy_cycles(SdCard *c, uint64_t cycles) {
     if (c) c->busy_cycles = cycles;
 }
 
+void sd_card_set_stall(SdCard *c, uint64_t cycles, uint32_t every, double chance, uint64_t seed) {
+    if (c == NULL) return;
+    c->stall_cycles = cycles;
+    c->stall_every = every;
+    chance = chance < 0 ? 0 : chance;
+    c->stall_chance = chance >= 1 ? UINT32_MAX : (uint32_t)(chance * 4294967296.0);
+    c->stall_rng = seed;
+}
+
+void sd_card_stall_next(SdCard *c, uint64_t cycles) {
+    if (c) c->stall_next = cycles;
+}
+
 void sd_card_set_fault(SdCard *c, int fault) {
     if (c == NULL || fault < SD_FAULT_NONE || fault > SD_FAULT_FULL || fault == c->fault) return;
     if (fault == SD_FAULT_REMOVED && c->powered) {
@@ -939,3 +983,5 @@ uint32_t sd_card_capacity_blocks(const SdCard *c) { return c ? c->blocks : 0; }
 uint64_t sd_card_blocks_written(const SdCard *c) { return c ? c->blocks_written : 0; }
 uint64_t sd_card_blocks_read(const SdCard *c) { return c ? c->blocks_read : 0; }
 uint64_t sd_card_commands(const SdCard *c) { return c ? c->commands : 0; }
+uint64_t sd_card_stalls(const SdCard *c) { return c ? c->stalls : 0; }
+uint64_t sd_card_last_stall_cycle(const SdCard *c) { return c ? c->last_stall_cycle : 0; }

@@ -75,10 +75,20 @@ void sd_card_set_stop_busy_cycles(SdCard *card, uint64_t cycles); // busy after 
 void sd_card_set_init_polls(SdCard *card, unsigned polls);        // ACMD41/CMD1 calls answered "idle" (default 2)
 void sd_card_set_power_up_bytes(SdCard *card, unsigned bytes);    // deselected bytes needed before CMD0 (default 10)
 
+// Stalls: a data block's busy (after its data response "accepted", CMD24 or CMD25) lasts `cycles` instead of the
+// busy time when the pattern picks it: every `every`-th data block the card takes (0: none), and each block with
+// probability `chance` from a generator seeded with `seed` (the same blocks on every run). sd_card_stall_next() makes
+// the next data block stall for `cycles` whatever the pattern. A stall shorter than the busy time changes nothing.
+void sd_card_set_stall(SdCard *card, uint64_t cycles, uint32_t every, double chance, uint64_t seed);
+void sd_card_stall_next(SdCard *card, uint64_t cycles);
+
 // Counters for tests and benchmarks.
 uint64_t sd_card_blocks_written(const SdCard *card);
 uint64_t sd_card_blocks_read(const SdCard *card);
 uint64_t sd_card_commands(const SdCard *card);
+uint64_t sd_card_stalls(const SdCard *card);            // data blocks that stalled
+uint64_t sd_card_last_stall_cycle(const SdCard *card);  // the card's clock when the last stall began (its data
+                                                        // response went out then or within a byte)
 
 #ifdef __cplusplus
 }

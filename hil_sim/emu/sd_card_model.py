@@ -47,6 +47,10 @@ _SIGNATURES = {
     "sd_card_blocks_written": (ctypes.c_uint64, [ctypes.c_void_p]),
     "sd_card_blocks_read": (ctypes.c_uint64, [ctypes.c_void_p]),
     "sd_card_commands": (ctypes.c_uint64, [ctypes.c_void_p]),
+    "sd_card_set_stall": (None, [ctypes.c_void_p, ctypes.c_uint64, ctypes.c_uint32, ctypes.c_double, ctypes.c_uint64]),
+    "sd_card_stall_next": (None, [ctypes.c_void_p, ctypes.c_uint64]),
+    "sd_card_stalls": (ctypes.c_uint64, [ctypes.c_void_p]),
+    "sd_card_last_stall_cycle": (ctypes.c_uint64, [ctypes.c_void_p]),
 }
 
 
@@ -142,6 +146,25 @@ class SdCardModel:
 
     def set_busy_cycles(self, cycles: int) -> None:
         self._lib.sd_card_set_busy_cycles(self._handle(), cycles)
+
+    def set_stall(self, cycles: int, every: int = 0, chance: float = 0.0, seed: int = 1) -> None:
+        """Stall data block writes: their busy lasts cycles for every every-th block the card takes (0: none) and for
+        each block with probability chance (seeded: the same blocks each run). cycles 0 turns stalls off."""
+        self._lib.sd_card_set_stall(self._handle(), cycles, every, chance, seed)
+
+    def stall_next(self, cycles: int) -> None:
+        """The next data block the card takes stalls for cycles, whatever the pattern."""
+        self._lib.sd_card_stall_next(self._handle(), cycles)
+
+    @property
+    def stalls(self) -> int:
+        """Data blocks that stalled so far."""
+        return self._lib.sd_card_stalls(self._handle())
+
+    @property
+    def last_stall_cycle(self) -> int:
+        """The card's clock (cycles) when the last stall began."""
+        return self._lib.sd_card_last_stall_cycle(self._handle())
 
     def set_fault(self, fault: int) -> None:
         self._lib.sd_card_set_fault(self._handle(), fault)
