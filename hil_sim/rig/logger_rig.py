@@ -137,6 +137,8 @@ _RULES = {
     "wheel_fl_rad_s": "finite", "wheel_fr_rad_s": "finite", "wheel_r_rad_s": "finite",
     "joint_amp_deg": "finite", "joint_freq_hz": "nonnegative", "joint_offset_deg": "finite",
     "slice_ms": "positive", "wheel_counters": "counters",
+    "card_stall_ms": "nonnegative", "card_stall_every": "count0", "card_stall_chance": "probability",
+    "card_stall_seed": "count0", "card_stall_at_s": "times",
 }
 
 
@@ -149,7 +151,11 @@ class LoggerRigOptions:
     per byte, in the directions serial_faults names ("to_host", "to_logger" or "both"). card_image: keep the
     card in this file (made if missing, reused if present), so the card outlives one command. wheel_counters:
     "ls7366r" puts the three wheel encoders on LS7366R counters (SPI, docs/wiring.md), "none" on port K, where
-    the firmware decodes them in its pin-change interrupt.
+    the firmware decodes them in its pin-change interrupt. card_stall_ms: a data block write's busy lasts this long
+    (the SD spec allows 250 ms on SDHC; SdFat users report 500 ms) for the blocks a pattern picks: every
+    card_stall_every-th block the card takes, each block with probability card_stall_chance (seeded by
+    card_stall_seed: the same blocks each run), and the first block after each of the rig times card_stall_at_s
+    (one time, or several as "1.5,3,4.2").
     """
 
     card_mb: int = 64
@@ -180,10 +186,22 @@ class LoggerRigOptions:
     joint_offset_deg: float = 0.0
     slice_ms: float = 1.0
     wheel_counters: str = "ls7366r"
+    card_stall_ms: float = 0.0
+    card_stall_every: int = 0
+    card_stall_chance: float = 0.0
+    card_stall_seed: int = 1
+    card_stall_at_s: tuple[float, ...] = ()
 
     def __post_init__(self):
         for name, rule in _RULES.items():
             object.__setattr__(self, name, _checked(name, getattr(self, name), rule))
+        patterned = self.card_stall_every or self.card_stall_chance or self.card_stall_at_s
+        if patterned and not self.card_stall_ms:
+            raise ParameterError("card_stall_every, card_stall_chance and card_stall_at_s need card_stall_ms > 0 "
+                                 "(how long a stall lasts)")
+        if self.card_stall_ms and not patterned:
+            raise ParameterError("card_stall_ms needs a pattern: card_stall_every (every Nth block), "
+                                 "card_stall_chance (a share of the blocks) or card_stall_at_s (rig times)")
 
     def with_overrides(self, values: Mapping[str, object]) -> LoggerRigOptions:
         """A copy with some values changed; unknown names and bad values raise ParameterError."""
@@ -216,6 +234,18 @@ def _checked(name: str, value: object, rule: str) -> object:
         if value in ("ls7366r", "none"):
             return value
         raise bad("ls7366r or none")
+    if rule == "times":
+        items = value.split(",") if isinstance(value, str) else value if isinstance(value, (tuple, list)) else [value]
+        times = []
+        for item in items:
+            try:
+                t = float(item)
+            except (TypeError, ValueError):
+                raise bad("a time >= 0 s or several separated by commas") from None
+            if not (math.isfinite(t) and t >= 0):
+                raise bad("a time >= 0 s or several separated by commas")
+            times.append(t)
+        return tuple(sorted(times))
     if rule == "direction":
         if value in ("to_host", "to_logger", "both"):
             return value
@@ -238,6 +268,9 @@ def _checked(name: str, value: object, rule: str) -> object:
     if rule == "rate":
         if not 0 <= number < 1:
             raise bad("a probability per byte in [0, 1)")
+    elif rule == "probability":
+        if not 0 <= number <= 1:
+            raise bad("a probability in [0, 1]")
     elif rule == "positive" and number <= 0:
         raise bad("> 0")
     elif rule == "nonnegative" and number < 0:
@@ -270,7 +303,8 @@ class RigSensors:
     """The logger's I2C parts on the chip's bus, updated once a slice, with a history of what each reported.
 
     History rows (one per slice, at the slice's start time, the values the registers held during it):
-    joint_raw; head/tail accel, gyro, mag counts (3 each); rtc_unix_s.
+    joint_raw; head/tail accel, gyro, mag counts (3 each); rtc_unix_s. keep_history False keeps only the last row
+    (a long soak: an hour of 1 ms slices would hold 3.6 million).
     """
 
     COLUMNS = ("t_s", "joint_raw",
@@ -281,6 +315,7 @@ class RigSensors:
         self.parts = parts
         self.absent = absent
         self.rows: list[tuple] = []
+        self.keep_history = True
 
     def update(self, t_s: float, inputs: SensorInputs) -> None:
         """Give every part its inputs for the slice starting at t_s and record what their registers now hold."""
@@ -291,6 +326,8 @@ class RigSensors:
         head.update(t_s, h.specific_force_m_s2, h.angular_rate_rad_s, h.field_gauss)
         tail.update(t_s, tl.specific_force_m_s2, tl.angular_rate_rad_s, tl.field_gauss)
         rtc.update(t_s)
+        if not self.keep_history:
+            self.rows.clear()
         self.rows.append((t_s, joint, *head.ag.accel_counts, *head.ag.gyro_counts, *head.mag.mag_counts,
                           *tail.ag.accel_counts, *tail.ag.gyro_counts, *tail.mag.mag_counts, rtc.unix_s(t_s)))
 
@@ -476,6 +513,8 @@ class LoggerRig(BackgroundRig):
             if o.card_full >= 0:
                 self.card.set_limit_block(o.card_full)
                 self.card.set_fault(sd.FAULT_FULL)
+            self.stall_cycles = round(o.card_stall_ms * 1e-3 * F_CPU_HZ)
+            self.card.set_stall(self.stall_cycles, o.card_stall_every, o.card_stall_chance, o.card_stall_seed)
             self.sd_slave = self.card.attach_to(self.chip, *SD_CS)  # the chip calls the C model directly
             self.counters: list[Ls7366rModel] = []
             self._attach_counters()
@@ -497,7 +536,9 @@ class LoggerRig(BackgroundRig):
             ("card_removed", o.card_removed_at_s), ("card_reinserted", o.card_reinserted_at_s),
             ("write_error", o.write_error_at_s), ("power_cut", o.power_cut_at_s),
             ("power_restore", o.power_restore_at_s)) if math.isfinite(t))
+        self._events = sorted([*self._events, *((t, "card_stall") for t in o.card_stall_at_s)])
         self.events_done: list[tuple[float, str]] = []  # (rig time, what) of every fault applied
+        self.stalls_done: list[float] = []  # rig time each card stall began (the card's data response)
         self._set_input_pins(0.0)
         super().__init__()
 
@@ -540,9 +581,12 @@ class LoggerRig(BackgroundRig):
             self.apply(what)
 
     def apply(self, what: str) -> None:
-        """Apply a fault now: card_removed, card_reinserted, write_error, write_ok, power_cut or power_restore."""
+        """Apply a fault now: card_removed, card_reinserted, write_error, write_ok, power_cut, power_restore or
+        card_stall (the next data block the card takes stalls for card_stall_ms)."""
         with self._lock:
-            if what == "card_removed":
+            if what == "card_stall":
+                self.card.stall_next(self.stall_cycles)
+            elif what == "card_removed":
                 self.card.set_fault(sd.FAULT_REMOVED)
             elif what == "card_reinserted":
                 self.card.set_fault(sd.FAULT_NONE)
@@ -601,6 +645,8 @@ class LoggerRig(BackgroundRig):
                 else:
                     self._sensor_waits += 1
                 self.chip.run_until(c1 - self._off_cycles)
+                if self.stall_cycles and self.card.stalls != len(self.stalls_done):
+                    self.stalls_done.append((self.card.last_stall_cycle + self._off_cycles) / F_CPU_HZ)
                 if self.relay is not None:
                     self.relay.pump(self.chip)
             elif self.relay is not None:  # the chip is off: what the host sends meanwhile is lost at power-up (reset)
@@ -676,7 +722,8 @@ class LoggerRig(BackgroundRig):
             rows = self.sensors.rows[-1:] if self.sensors.rows else []
             truth = {"t_s": t, "firmware_t_s": t - self.time_off_s(), "powered": self.powered, "run": self.run_level,
                      "wheel_counts": [int(c) for c in self.wheel_counts_at(t)],
-                     "events": [{"t_s": at, "what": what} for at, what in self.events_done]}
+                     "events": [{"t_s": at, "what": what} for at, what in self.events_done],
+                     "card_stalls_s": list(self.stalls_done)}
             if rows:
                 truth.update(zip(RigSensors.COLUMNS[1:], (int(v) for v in rows[0][1:])))
             truth["phi_rad"] = self.sensor_inputs(t).phi_rad

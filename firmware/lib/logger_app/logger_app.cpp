@@ -512,12 +512,23 @@ static void logger_take_sample(LoggerApp* app, const LoggerSample* s)
     enc.joint_raw = app->joint_raw;
     // A sample goes into the log whole, or not at all (an overrun): its records never straddle a drop.
     uint8_t records = (uint8_t)(1 + (s->imu ? imus : 0));
-    if (!logger_ring_can_take(&app->ring, (uint16_t)(1 + sizeof(enc) + (records - 1) * (1 + sizeof(LogfmtImu))))) {
+    uint16_t bytes = (uint16_t)(1 + sizeof(enc) + (records - 1) * (1 + sizeof(LogfmtImu)));
+    if (app->slow_ticks) {
+        bytes = (uint16_t)(bytes + 1 + sizeof(LogfmtEvent));  // the card_slow event goes first
+    }
+    if (!logger_ring_can_take(&app->ring, bytes)) {
         if (!app->ring.full) {  // past the file's end nothing is lost from the log
+            if (app->slow_ticks++ == 0) {
+                app->slow_from_us = s->t_us;
+            }
             app->overruns++;
             logger_ring_drop(&app->ring, records);
         }
         return;
+    }
+    if (app->slow_ticks) {  // the ring has room again: how many ticks the slow card cost, from the first one lost
+        logger_event(app, app->slow_from_us, LOGFMT_EVENT_ERROR, LOGFMT_CODE_CARD_SLOW, (int32_t)app->slow_ticks);
+        app->slow_ticks = 0;
     }
     logger_ring_append(&app->ring, LOGFMT_STREAM_ENC, &enc, sizeof(enc));
     app->samples++;
@@ -825,6 +836,7 @@ static void logger_cmd_start(LoggerApp* app, const ProtoRequest* req)
     app->records_written = 0;
     app->samples = 0;
     app->overruns = 0;
+    app->slow_ticks = 0;
     app->crc32_valid = 0;
     app->repair = 0;
     memset(app->wheel_counts, 0, sizeof(app->wheel_counts));

@@ -160,6 +160,8 @@ struct LoggerApp {
     LogfmtImu imu_last[2];     // last good IMU values (repeated, flagged, when a read fails)
     uint32_t samples;          // enc records in the log
     uint32_t overruns;         // samples with records lost
+    uint32_t slow_ticks;       // ticks lost since the ring last took one (the card was busy): its card_slow event ...
+    uint32_t slow_from_us;     // ... and the first lost tick's t_us
     uint32_t blocks_written;   // blocks of the log on the card, header and trailer included
     uint32_t records_written;  // records in the data blocks on the card
     uint32_t crc32;            // the closed log's file checksum (valid when crc32_valid)

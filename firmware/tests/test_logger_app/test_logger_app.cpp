@@ -470,8 +470,29 @@ TEST_CASE("logger_app: a slow card fills the ring; what is lost is counted, in s
             seen = d;
         }
     }
-    CHECK(seen == dropped);
-    CHECK(logfmt_get_u32(last + LOGFMT_OFF_WORD_A) == (200 + 1 - overruns) * 3 - 2);  // the last tick had no IMU
+    CHECK(seen >= overruns * 3);  // the stall's drops; the board queue's, at the last tick, may come after the last
+    CHECK(seen <= dropped);       // data block began: the trailer counts them all
+    // The ticks, less those lost, with their IMU records (the last tick had none), and one card_slow event.
+    CHECK(logfmt_get_u32(last + LOGFMT_OFF_WORD_A) == (200 + 1 - overruns) * 3 - 2 + 1);
+    // The event says how many ticks the slow card cost and when the first of them was: the gap in the enc records.
+    std::vector<std::string> ev = fake_records(file, LOGFMT_STREAM_EVENT, sizeof(LogfmtEvent));
+    REQUIRE(ev.size() == 1);
+    LogfmtEvent e;
+    memcpy(&e, ev[0].data(), sizeof(e));
+    CHECK(e.kind == LOGFMT_EVENT_ERROR);
+    CHECK(e.code == LOGFMT_CODE_CARD_SLOW);
+    CHECK(+e.value == static_cast<int32_t>(overruns));
+    std::vector<std::string> enc = fake_records(file, LOGFMT_STREAM_ENC, sizeof(LogfmtEnc));
+    size_t gaps = 0;
+    for (size_t i = 1; i < enc.size(); i++) {
+        uint32_t before = enc_of(enc[i - 1]).t_us, after = enc_of(enc[i]).t_us;
+        if (after - before != 5000 && i + 1 < enc.size()) {  // the last tick follows the board queue's own loss
+            gaps++;
+            CHECK(+e.t_us == before + 5000);
+            CHECK((after - before) / 5000 - 1 == overruns);
+        }
+    }
+    CHECK(gaps == 1);
 }
 
 // ---- downloads and deletion -----------------------------------------------------------------------------------------
