@@ -9,7 +9,7 @@ export PLATFORMIO_SETTING_ENABLE_TELEMETRY := No
 export PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL := 36500
 export PLATFORMIO_DISABLE_PROGRESSBAR := true
 
-.PHONY: setup debian firmware demo test bench fuzz clean
+.PHONY: setup debian firmware demo test bench fuzz soak clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +49,12 @@ FUZZ_SECONDS ?= 60
 FUZZ_TARGETS ?=
 fuzz: $(STAMP) debian
 	$(BIN)/python tools/fuzz.py run --seconds $(FUZZ_SECONDS) $(FUZZ_TARGETS)
+
+# The logger's soak (benchmarks/soak.py): SOAK_MINUTES of emulated logging (default an hour) at 500 Hz with both IMUs
+# every tick and the wheels turning, downloaded and checked: zero overruns, the CRC-32, the counts against the truth.
+SOAK_MINUTES ?= 60
+soak: $(STAMP) firmware
+	$(BIN)/python benchmarks/soak.py --minutes $(SOAK_MINUTES)
 
 bench: $(STAMP) firmware
 	$(BIN)/python benchmarks/bench_sweep.py
