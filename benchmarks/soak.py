@@ -109,9 +109,16 @@ def run(minutes: float, rate_hz: int = 500, imu_div: int = 1, keep: Path | None 
     file_mb = file_mb_for(duration_s, rate_hz, imu_div)
     if file_mb > 1024:
         raise SoakError(f"a {minutes} min log at {rate_hz} Hz needs {file_mb} MiB, more than the logger's 1024 MiB file")
-    tmp = tempfile.TemporaryDirectory(prefix="landfish-soak-")
-    out = keep or Path(tmp.name)
-    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="landfish-soak-") as tmp:
+        out = keep or Path(tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        return _soak(out, bool(keep), duration_s, rate_hz, imu_div, file_mb, slice_ms, rig_sets, report)
+
+
+def _soak(out: Path, keep: bool, duration_s: float, rate_hz: int, imu_div: int, file_mb: int, slice_ms: float,
+          rig_sets: dict | None, report) -> dict:
+    """run() in the folder out (the card image there too when keep)."""
+    minutes = duration_s / 60
     options = LoggerRigOptions(card_mb=CARD_MB, card_cluster_kib=CARD_CLUSTER_KIB, slice_ms=slice_ms,
                                card_image=str(out / "card.img") if keep else "").with_overrides(rig_sets or {})
     figures: dict = {"minutes": minutes, "rate_hz": rate_hz, "imu_div": imu_div, "slice_ms": slice_ms,
@@ -150,9 +157,8 @@ def run(minutes: float, rate_hz: int = 500, imu_div: int = 1, keep: Path | None 
         download_s, download_wall_s = rig.time_s - t_dl, time.perf_counter() - wall_dl
         data = result.path.read_bytes()
         log = parse_log(data)
-        figures.update(check(log, rig, stopped, result, rests, t0, (t_start_sent, t_started, t_stop_sent, t_stopped),
-                             rate_hz,
-                             imu_div))
+        commands = (t_start_sent, t_started, t_stop_sent, t_stopped)
+        figures.update(check(log, rig, stopped, result, rests, t0, commands, rate_hz, imu_div))
     figures.update({
         "logging_emulated_s": round(logging_s, 3), "logging_wall_s": round(log_wall_s, 1),
         "logging_speed": round((t - t0) / log_wall_s, 3),
@@ -160,7 +166,6 @@ def run(minutes: float, rate_hz: int = 500, imu_div: int = 1, keep: Path | None 
         "download_wall_s": round(download_wall_s, 1),
         "download_line_share": round(len(data) / (download_s * 100_000), 3),
         "wall_s": round(time.perf_counter() - wall0, 1)})
-    tmp.cleanup()
     return figures
 
 
