@@ -43,7 +43,7 @@ JITTER_US = 25
 
 def stall_trial(stall_ms: float, tmp: Path) -> dict:
     """One log with one stall of stall_ms at STALL_AT_S: what was lost and whether everything still checks out."""
-    options = LoggerRigOptions(card_stall_ms=stall_ms, card_stall_at_s=STALL_AT_S)
+    options = LoggerRigOptions(card_stall_ms=stall_ms, card_stall_at_s=STALL_AT_S) if stall_ms else LoggerRigOptions()
     rig = LoggerRig(options)
     wall = time.perf_counter()
     with rig, connect_rig(rig) as session:
@@ -79,7 +79,7 @@ def stall_trial(stall_ms: float, tmp: Path) -> dict:
     out["survived"] = (out["overruns"] == 0 and out["gap_ticks"] == 0 and out["dropped_records"] == 0
                        and not slow)
     problems = []
-    if out["stalls"] != 1 or not STALL_AT_S <= out["stall_at_s"] < STALL_AT_S + 0.05:
+    if stall_ms and (out["stalls"] != 1 or not STALL_AT_S <= out["stall_at_s"] < STALL_AT_S + 0.05):
         problems.append(f"the card stalled {out['stalls']} times (at {stalls}), not once just after {STALL_AT_S} s")
     if not (out["verified"] and out["clean"] and out["bad_blocks"] == 0):
         problems.append(f"the log does not verify: {'; '.join(report.lines())}")

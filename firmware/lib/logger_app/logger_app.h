@@ -21,7 +21,7 @@
 #define LOGGER_APP_FW_VERSION "0.1.0"
 
 // RAM: LOGGER_APP_RING_BLOCKS log blocks (a card stall of 8 / 28.6 blocks/s = 0.28 s at 200 Hz with the IMUs on
-// every tick is ridden out: 269 ms measured, benchmarks/bench_card_stall.py) plus one block for the file system, the header and the trailer. Outside a log, downloads
+// every tick is ridden out: 270 ms measured, benchmarks/bench_card_stall.py) plus one block for the file system, the header and the trailer. Outside a log, downloads
 // (`read`) use all of it as the FIFO their chunks wait in while the link sends them: one chunk of PROTO_CHUNK_MAX
 // bytes and the last block of the chunk before fit together, so the card is read while the link is busy.
 #ifndef LOGGER_APP_RING_BLOCKS
