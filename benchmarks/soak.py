@@ -43,14 +43,14 @@ from host.logger_session import connect_rig  # noqa: E402
 from host.logs import parse_log  # noqa: E402
 
 CPR = 20480
-WHEEL_RAD_S = 11.4      # 0.40 m/s on the 70 mm wheels: 37,200 edges/s per wheel
+WHEEL_RAD_S = 11.4  # 0.40 m/s on the 70 mm wheels: 37,200 edges/s per wheel
 WHEEL_SHARES = (1.0, 0.97, 0.94)  # the three wheels' speeds, so their edges do not line up
 RAMP_S = 0.2
-RUN_AFTER_S = 0.05      # the RUN edge after the log's start, which aligns the firmware's clock with the rig's
-MOVES_AFTER_S = 0.3     # the wheels start after the first samples, so the log's counts start from the truth's 0
+RUN_AFTER_S = 0.05  # the RUN edge after the log's start, which aligns the firmware's clock with the rig's
+MOVES_AFTER_S = 0.3  # the wheels start after the first samples, so the log's counts start from the truth's 0
 PROGRESS_EVERY_S = 60.0
 CARD_MB, CARD_CLUSTER_KIB = 4096, 32  # a real 4 GB SDHC card
-JITTER_US = 25          # a tick's t_us may wait behind another interrupt (tests/test_logger_emulated.py)
+JITTER_US = 25  # a tick's t_us may wait behind another interrupt (tests/test_logger_emulated.py)
 
 
 class SoakError(LandfishError):
@@ -79,8 +79,12 @@ def soak_wheels(start_s: float, duration_s: float) -> tuple[WheelSet, list[Rest]
         t += move_s + rest_s
         rests.append(Rest(t - rest_s + RAMP_S + 0.05, t - 0.05))  # the ramp down ends RAMP_S into the rest
         sign = -0.8 * sign if sign > 0 else 1.0
-    wheels = WheelSet([WheelEncoder(SpeedProfile.trapezoids([(d, s * WHEEL_RAD_S * share) for d, s in moves],
-                                                            start_s, RAMP_S), CPR) for share in WHEEL_SHARES])
+    wheels = WheelSet(
+        [
+            WheelEncoder(SpeedProfile.trapezoids([(d, s * WHEEL_RAD_S * share) for d, s in moves], start_s, RAMP_S), CPR)
+            for share in WHEEL_SHARES
+        ]
+    )
     return wheels, rests
 
 
@@ -97,8 +101,15 @@ def unwrapped_us(t_us: np.ndarray) -> np.ndarray:
     return int(t_us[0]) + np.concatenate([[0], np.cumsum(steps)])
 
 
-def run(minutes: float, rate_hz: int = 500, imu_div: int = 1, keep: Path | None = None, slice_ms: float = 1.0,
-        rig_sets: dict | None = None, report=print) -> dict:
+def run(
+    minutes: float,
+    rate_hz: int = 500,
+    imu_div: int = 1,
+    keep: Path | None = None,
+    slice_ms: float = 1.0,
+    rig_sets: dict | None = None,
+    report=print,
+) -> dict:
     """One soak: log for `minutes` of emulated time, download, check. Returns its figures and failures.
 
     rig_sets: more logger rig settings (LoggerRigOptions names), e.g. card stalls to soak through.
@@ -115,14 +126,23 @@ def run(minutes: float, rate_hz: int = 500, imu_div: int = 1, keep: Path | None 
         return _soak(out, bool(keep), duration_s, rate_hz, imu_div, file_mb, slice_ms, rig_sets, report)
 
 
-def _soak(out: Path, keep: bool, duration_s: float, rate_hz: int, imu_div: int, file_mb: int, slice_ms: float,
-          rig_sets: dict | None, report) -> dict:
+def _soak(
+    out: Path,
+    keep: bool,
+    duration_s: float,
+    rate_hz: int,
+    imu_div: int,
+    file_mb: int,
+    slice_ms: float,
+    rig_sets: dict | None,
+    report,
+) -> dict:
     """run() in the folder out (the card image there too when keep)."""
     minutes = duration_s / 60
-    options = LoggerRigOptions(card_mb=CARD_MB, card_cluster_kib=CARD_CLUSTER_KIB, slice_ms=slice_ms,
-                               card_image=str(out / "card.img") if keep else "").with_overrides(rig_sets or {})
-    figures: dict = {"minutes": minutes, "rate_hz": rate_hz, "imu_div": imu_div, "slice_ms": slice_ms,
-                     "file_mb": file_mb}
+    options = LoggerRigOptions(
+        card_mb=CARD_MB, card_cluster_kib=CARD_CLUSTER_KIB, slice_ms=slice_ms, card_image=str(out / "card.img") if keep else ""
+    ).with_overrides(rig_sets or {})
+    figures: dict = {"minutes": minutes, "rate_hz": rate_hz, "imu_div": imu_div, "slice_ms": slice_ms, "file_mb": file_mb}
     wall0 = time.perf_counter()
     with LoggerRig(options) as rig, connect_rig(rig) as session:
         rig.sensors.keep_history = False  # an hour of 1 ms slices would keep 3.6 million rows of sensor values
@@ -136,8 +156,11 @@ def _soak(out: Path, keep: bool, duration_s: float, rate_hz: int, imu_div: int, 
         wheels, rests = soak_wheels(t0 + MOVES_AFTER_S, duration_s - MOVES_AFTER_S - 0.1)
         rig.wheels = wheels
         rig.set_run(1, at_s=t0 + RUN_AFTER_S)
-        report(f"soak: {minutes:g} emulated min at {rate_hz} Hz, IMUs every {imu_div} tick(s), into {started['file']} "
-               f"({file_mb} MiB preallocated); {len(rests)} rests", flush=True)
+        report(
+            f"soak: {minutes:g} emulated min at {rate_hz} Hz, IMUs every {imu_div} tick(s), into {started['file']} "
+            f"({file_mb} MiB preallocated); {len(rests)} rests",
+            flush=True,
+        )
         wall_log = time.perf_counter()
         t = t0
         while t < t0 + duration_s:
@@ -159,18 +182,24 @@ def _soak(out: Path, keep: bool, duration_s: float, rate_hz: int, imu_div: int, 
         log = parse_log(data)
         commands = (t_start_sent, t_started, t_stop_sent, t_stopped)
         figures.update(check(log, rig, stopped, result, rests, t0, commands, rate_hz, imu_div))
-    figures.update({
-        "logging_emulated_s": round(logging_s, 3), "logging_wall_s": round(log_wall_s, 1),
-        "logging_speed": round((t - t0) / log_wall_s, 3),
-        "download_bytes": len(data), "download_emulated_s": round(download_s, 2),
-        "download_wall_s": round(download_wall_s, 1),
-        "download_line_share": round(len(data) / (download_s * 100_000), 3),
-        "wall_s": round(time.perf_counter() - wall0, 1)})
+    figures.update(
+        {
+            "logging_emulated_s": round(logging_s, 3),
+            "logging_wall_s": round(log_wall_s, 1),
+            "logging_speed": round((t - t0) / log_wall_s, 3),
+            "download_bytes": len(data),
+            "download_emulated_s": round(download_s, 2),
+            "download_wall_s": round(download_wall_s, 1),
+            "download_line_share": round(len(data) / (download_s * 100_000), 3),
+            "wall_s": round(time.perf_counter() - wall0, 1),
+        }
+    )
     return figures
 
 
-def check(log, rig, stopped: dict, result, rests: list[Rest], t0: float, commands: tuple[float, ...], rate_hz: int,
-          imu_div: int) -> dict:
+def check(
+    log, rig, stopped: dict, result, rests: list[Rest], t0: float, commands: tuple[float, ...], rate_hz: int, imu_div: int
+) -> dict:
     """The soak's log against the logger's own figures and the rig's truth: figures and a list of failures.
 
     commands: rig times the start request went out and its reply came, the stop request went out and its reply came.
@@ -185,11 +214,19 @@ def check(log, rig, stopped: dict, result, rests: list[Rest], t0: float, command
     steps = np.diff(t_us)
     gaps = int(np.sum(steps > period_us + JITTER_US))
     sampled_s = (t_us[-1] - t_us[0]) * 1e-6 + 1 / rate_hz  # one period per sample
-    figures = {"samples": samples, "sampled_s": round(sampled_s, 6), "overruns": int(stopped["overruns"]),
-               "dropped_records": report.dropped_records, "download_verified": bool(result.verified),
-               "crc32": f"{report.file_crc32:08x}" if report.file_crc32 is not None else None,
-               "log_clean": bool(report.clean), "gaps": gaps, "max_step_us": int(steps.max()) if steps.size else 0,
-               "imu_head": report.records.get("imu_head", 0), "imu_tail": report.records.get("imu_tail", 0)}
+    figures = {
+        "samples": samples,
+        "sampled_s": round(sampled_s, 6),
+        "overruns": int(stopped["overruns"]),
+        "dropped_records": report.dropped_records,
+        "download_verified": bool(result.verified),
+        "crc32": f"{report.file_crc32:08x}" if report.file_crc32 is not None else None,
+        "log_clean": bool(report.clean),
+        "gaps": gaps,
+        "max_step_us": int(steps.max()) if steps.size else 0,
+        "imu_head": report.records.get("imu_head", 0),
+        "imu_tail": report.records.get("imu_tail", 0),
+    }
     if figures["overruns"] or report.dropped_records or report.drops:
         failures.append(f"overruns {figures['overruns']}, records dropped {report.dropped_records}")
     if not result.verified:
@@ -217,11 +254,16 @@ def check(log, rig, stopped: dict, result, rests: list[Rest], t0: float, command
         # reply) and at most a period before the stop request went out.
         figures["first_sample_after_start_ms"] = round((t_rig[0] - t_start_sent) * 1e3, 3)
         figures["last_sample_before_stop_ms"] = round((t_stop_sent - t_rig[-1]) * 1e3, 3)
-        if samples != round(rate_hz * sampled_s) or not (t_start_sent < t_rig[0] <= t_started + 1 / rate_hz + 1e-3) \
-                or not t_stop_sent - 1 / rate_hz - 1e-3 <= t_rig[-1] < t_stopped:
-            failures.append(f"{samples} samples over {sampled_s:.4f} s at {rate_hz} Hz, from {t_rig[0]:.4f} to "
-                            f"{t_rig[-1]:.4f} s (start sent at {t_start_sent:.4f}, answered at {t_started:.4f}, stop "
-                            f"sent at {t_stop_sent:.4f}, answered at {t_stopped:.4f} s)")
+        if (
+            samples != round(rate_hz * sampled_s)
+            or not (t_start_sent < t_rig[0] <= t_started + 1 / rate_hz + 1e-3)
+            or not t_stop_sent - 1 / rate_hz - 1e-3 <= t_rig[-1] < t_stopped
+        ):
+            failures.append(
+                f"{samples} samples over {sampled_s:.4f} s at {rate_hz} Hz, from {t_rig[0]:.4f} to "
+                f"{t_rig[-1]:.4f} s (start sent at {t_start_sent:.4f}, answered at {t_started:.4f}, stop "
+                f"sent at {t_stop_sent:.4f}, answered at {t_stopped:.4f} s)"
+            )
         logged = np.stack([enc.raw[f"wheel_{n}_counts"] for n in ("fl", "fr", "r")], axis=1).astype(np.int64)
         rest_samples = exact = 0
         for rest in rests:
@@ -237,8 +279,7 @@ def check(log, rig, stopped: dict, result, rests: list[Rest], t0: float, command
         figures["wheel_edges_counted"] = [int(v) for v in travelled]
         if np.any(travelled < 1000 * sampled_s):
             failures.append(f"the wheels hardly turned: {travelled.tolist()} counts")
-    figures.update({"rests": len(rests), "rest_samples": rest_samples, "rest_samples_exact": exact,
-                    "failures": failures})
+    figures.update({"rests": len(rests), "rest_samples": rest_samples, "rest_samples_exact": exact, "failures": failures})
     return figures
 
 
@@ -247,10 +288,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--minutes", type=float, default=60.0, help="emulated minutes of logging (default 60)")
     p.add_argument("--rate-hz", type=int, default=500, help="sample rate (default 500)")
     p.add_argument("--imu-div", type=int, default=1, help="IMUs read every this many ticks (default 1: every tick)")
-    p.add_argument("--slice-ms", type=float, default=1.0, help="the rig's lock-step slice (default 1 ms); the sensor "
-                   "models update once a slice, the wheel edges keep their exact cycles whatever it is")
-    p.add_argument("--rig-set", metavar="NAME=VALUE", action="append", default=[], dest="rig_sets",
-                   help="a logger rig setting (repeatable), e.g. card_stall_ms=200 --rig-set card_stall_every=500")
+    p.add_argument(
+        "--slice-ms",
+        type=float,
+        default=1.0,
+        help="the rig's lock-step slice (default 1 ms); the sensor "
+        "models update once a slice, the wheel edges keep their exact cycles whatever it is",
+    )
+    p.add_argument(
+        "--rig-set",
+        metavar="NAME=VALUE",
+        action="append",
+        default=[],
+        dest="rig_sets",
+        help="a logger rig setting (repeatable), e.g. card_stall_ms=200 --rig-set card_stall_every=500",
+    )
     p.add_argument("--keep", type=Path, help="keep the card image and the downloaded log in this folder")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object at the end")
     args = p.parse_args(argv)

@@ -22,7 +22,7 @@ CPR = 20480
 RATE_HZ = 200
 PERIOD_US = 1_000_000 // RATE_HZ
 MOVE_S = (1.0, 3.4)  # rig times the wheels turn, then ramp down in 0.2 s
-REST_S = 3.8         # the wheels stand still from here on
+REST_S = 3.8  # the wheels stand still from here on
 
 
 def test_stall_settings_are_checked():
@@ -31,20 +31,26 @@ def test_stall_settings_are_checked():
     assert LoggerRigOptions(card_stall_ms=500, card_stall_at_s=2.0).card_stall_at_s == (2.0,)
     o = LoggerRigOptions().with_overrides({"card_stall_ms": 100.0, "card_stall_every": 40.0, "card_stall_seed": 3.0})
     assert o.card_stall_every == 40 and o.card_stall_seed == 3
-    for values, needle in (({"card_stall_every": 3}, "need card_stall_ms > 0"),
-                           ({"card_stall_ms": 300.0}, "card_stall_ms needs a pattern"),
-                           ({"card_stall_ms": 300.0, "card_stall_chance": 2.0}, "probability in"),
-                           ({"card_stall_ms": 300.0, "card_stall_at_s": "1,x"}, "several separated by commas"),
-                           ({"card_stall_ms": 300.0, "card_stall_at_s": -1.0}, "time >= 0"),
-                           ({"card_stall_ms": -5.0, "card_stall_every": 2}, ">= 0"),
-                           ({"card_stall_ms": 9.0, "card_stall_every": 1.5}, "whole number")):
+    for values, needle in (
+        ({"card_stall_every": 3}, "need card_stall_ms > 0"),
+        ({"card_stall_ms": 300.0}, "card_stall_ms needs a pattern"),
+        ({"card_stall_ms": 300.0, "card_stall_chance": 2.0}, "probability in"),
+        ({"card_stall_ms": 300.0, "card_stall_at_s": "1,x"}, "several separated by commas"),
+        ({"card_stall_ms": 300.0, "card_stall_at_s": -1.0}, "time >= 0"),
+        ({"card_stall_ms": -5.0, "card_stall_every": 2}, ">= 0"),
+        ({"card_stall_ms": 9.0, "card_stall_every": 1.5}, "whole number"),
+    ):
         with pytest.raises(ParameterError, match=needle):
             LoggerRigOptions().with_overrides(values)
 
 
 def test_a_bad_stall_setting_on_the_command_line_is_one_clear_line():
-    run = subprocess.run([LANDFISH, "logger", "status", "--rig", "virtual", "--rig-set", "card_stall_ms=300"],
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [LANDFISH, "logger", "status", "--rig", "virtual", "--rig-set", "card_stall_ms=300"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode != 0 and "Traceback" not in run.stderr
     assert "card_stall_ms needs a pattern" in run.stderr and len(run.stderr.strip().splitlines()) == 1
 
@@ -64,15 +70,22 @@ def stall_trial(tmp_path, until_s: float, watch=None, **stall) -> dict:
             client.set(name, value)
         started = client.start("STALL")
         assert rig.time_s < MOVE_S[0]  # the script below is in rig time, from before the wheels move
-        rig.wheels = WheelSet([WheelEncoder(SpeedProfile.trapezoids([(MOVE_S[1] - MOVE_S[0], w)], MOVE_S[0], 0.2), CPR)
-                               for w in (9.0, -7.5, 6.0)])
+        rig.wheels = WheelSet(
+            [WheelEncoder(SpeedProfile.trapezoids([(MOVE_S[1] - MOVE_S[0], w)], MOVE_S[0], 0.2), CPR) for w in (9.0, -7.5, 6.0)]
+        )
         seen = watch(rig) if watch else None
         rig.step_to(until_s)
         stopped = client.stop()
         result = client.download(started["file"], tmp_path)
         log = parse_log(result.path.read_bytes())
-        trial = {"stopped": stopped, "result": result, "log": log, "stalls": list(rig.stalls_done), "seen": seen,
-                 "rest_truth": rig.wheel_counts_at(REST_S)}
+        trial = {
+            "stopped": stopped,
+            "result": result,
+            "log": log,
+            "stalls": list(rig.stalls_done),
+            "seen": seen,
+            "rest_truth": rig.wheel_counts_at(REST_S),
+        }
     enc = log["enc"]
     trial["t_us"] = enc.raw["t_us"].astype(np.int64)
     trial["last_counts"] = np.array([int(enc.raw[f"wheel_{n}_counts"][-1]) for n in ("fl", "fr", "r")])
@@ -95,6 +108,7 @@ def card_slow_events(log):
 @pytest.mark.emu
 def test_stalls_of_250_ms_every_60th_block_lose_nothing(logger_firmware, tmp_path):
     """250 ms: the SD spec's longest block write busy on SDHC. The ring's 8 blocks ride it out, every time."""
+
     def watch(rig):
         rig.step_to(1.5)
         before, blocks = len(rig.stalls_done), []

@@ -46,5 +46,7 @@ def test_the_soak_fails_when_the_logger_loses_samples():
 
 def test_a_soak_shorter_than_a_second_is_refused_in_one_line():
     run = soak("--minutes", "0.001")
-    assert run.returncode == 2 and run.stderr.strip() == "soak: error: --minutes must be at least 1/60 (one emulated " \
-                                                         "second), not 0.001"
+    assert (
+        run.returncode == 2
+        and run.stderr.strip() == "soak: error: --minutes must be at least 1/60 (one emulated second), not 0.001"
+    )
