@@ -20,7 +20,7 @@ from collections.abc import Iterator, Mapping
 from hil_sim.errors import ParameterError
 
 METADATA_KEY = "landfish_setting"
-KINDS = ("number", "whole", "flag", "choice", "text")
+KINDS = ("number", "whole", "flag", "choice", "text", "times")
 NO_UNIT = ("", "-")  # dimensionless: no unit shown
 
 
@@ -28,10 +28,11 @@ NO_UNIT = ("", "-")  # dimensionless: no unit shown
 class Setting:
     """One setting's declaration: kind, unit, range, default and meaning.
 
-    kind: "number" (a float), "whole" (an int), "flag" (a bool), "choice" (one of choices) or "text" (any
-    string). low/high bound a number or whole, exclusive when low_open/high_open. never: a value allowed
-    outside the range that means "never" or "none" (inf for a time, -1 for a block). has_default is
-    False for a setting whose default lives elsewhere (hil_sim/reference_rig.toml).
+    kind: "number" (a float), "whole" (an int), "flag" (a bool), "choice" (one of choices), "text" (any
+    string) or "times" (instants >= 0, from one number, "1.5,3" or a sequence; a sorted tuple). low/high bound
+    a number or whole, exclusive when low_open/high_open. never: a value allowed outside the range that means
+    "never" or "none" (inf for a time, -1 for a block). has_default is False for a setting whose default
+    lives elsewhere (hil_sim/reference_rig.toml).
     """
 
     kind: str
@@ -77,6 +78,8 @@ class Setting:
             return "true or false"
         if self.kind == "text":
             return "any text"
+        if self.kind == "times":
+            return f"a time >= 0 {self._unit()} or several separated by commas"
         if self.kind == "choice":
             named = [c for c in self.choices if c]
             words = named[0] if len(named) == 1 else f"{', '.join(named[:-1])} or {named[-1]}"
@@ -110,7 +113,11 @@ class Setting:
         """
         if self.kind == "text":
             return str(value)
-        if self.kind == "choice":
+        if self.kind == "times":
+            times = _times(value)
+            if times is not None:
+                return times
+        elif self.kind == "choice":
             if isinstance(value, str) and value in self.choices:
                 return value
         elif self.kind == "flag":
@@ -136,11 +143,28 @@ class Setting:
             return "true" if d else "false"
         if isinstance(d, float):
             return f"{d:g}"
+        if isinstance(d, tuple):
+            return ",".join(f"{t:g}" for t in d) or "none"
         return str(d) if d != "" else '""'
 
 
 def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _times(value: object) -> tuple[float, ...] | None:
+    """Instants >= 0 from a number, a comma-separated string or a sequence, sorted; None when any is not one."""
+    items = value.split(",") if isinstance(value, str) else value if isinstance(value, (tuple, list)) else [value]
+    times = []
+    for item in items:
+        try:
+            t = float(item)
+        except (TypeError, ValueError):
+            return None
+        if isinstance(item, bool) or not (math.isfinite(t) and t >= 0):
+            return None
+        times.append(t)
+    return tuple(sorted(times))
 
 
 def _field(kind: str, default: object, **declared) -> dataclasses.Field:
@@ -203,6 +227,11 @@ def choice(default: str, choices: tuple[str, ...], doc: str = ""):
 def text(default: str, doc: str = ""):
     """Any text (a path)."""
     return _field("text", default, doc=doc)
+
+
+def times(default: tuple[float, ...] = (), unit: str = "s", doc: str = ""):
+    """Instants (a sorted tuple of floats >= 0; on the command line one number or several as "1.5,3")."""
+    return _field("times", default, unit=unit, doc=doc)
 
 
 class SettingsTable(Mapping[str, Setting]):

@@ -41,7 +41,7 @@ from hil_sim.params import load_params
 from hil_sim.plant.body_imu import ImuInputs, SensorInputs  # defined beside BodyImus; re-exported here
 from hil_sim.plant.wheels import SpeedProfile, WheelEncoder, WheelSet
 from hil_sim.rig.background import BackgroundRig
-from hil_sim.settings import SettingsTable, choice, flag, number, text, whole
+from hil_sim.settings import SettingsTable, choice, flag, number, text, times, whole
 
 F_CPU_HZ = 16_000_000
 DEFAULT_SLICE_S = 1e-3
@@ -146,7 +146,11 @@ class LoggerRigOptions:
     per byte, in the directions serial_faults names ("to_host", "to_logger" or "both"). card_image: keep the
     card in this file (made if missing, reused if present), so the card outlives one command. wheel_counters:
     "ls7366r" puts the three wheel encoders on LS7366R counters (SPI, docs/wiring.md), "none" on port K, where
-    the firmware decodes them in its pin-change interrupt. Checked on construction (LOGGER_RIG_SETTINGS).
+    the firmware decodes them in its pin-change interrupt. card_stall_ms: a data block write's busy lasts this long
+    (the SD spec allows 250 ms on SDHC; SdFat users report 500 ms) for the blocks a pattern picks: every
+    card_stall_every-th block the card takes, each block with probability card_stall_chance (seeded by
+    card_stall_seed: the same blocks each run), and the first block after each of the rig times card_stall_at_s
+    (one time, or several as "1.5,3,4.2"). Checked on construction (LOGGER_RIG_SETTINGS).
     """
 
     card_mb: int = whole(64, "MiB", ge=1, doc="size of a new card image")
@@ -178,9 +182,21 @@ class LoggerRigOptions:
     slice_ms: float = number(1.0, "ms", gt=0, doc="emulated time the chip runs between the rig's updates")
     wheel_counters: str = choice("ls7366r", WHEEL_COUNTERS, doc="ls7366r: the wheels on LS7366R counters; "
                                                                 "none: on port K")
+    card_stall_ms: float = number(0.0, "ms", ge=0, doc="how long a stalled block write keeps the card busy")
+    card_stall_every: int = whole(0, "blocks", ge=0, doc="stall every Nth block written (0: none)")
+    card_stall_chance: float = number(0.0, "per block", ge=0, le=1, doc="probability a block write stalls")
+    card_stall_seed: int = whole(1, "", ge=0, doc="seed of card_stall_chance")
+    card_stall_at_s: tuple[float, ...] = times((), "s", doc="stall the first block written after each of these times")
 
     def __post_init__(self):
         LOGGER_RIG_SETTINGS.check_fields(self)
+        patterned = self.card_stall_every or self.card_stall_chance or self.card_stall_at_s
+        if patterned and not self.card_stall_ms:
+            raise ParameterError("card_stall_every, card_stall_chance and card_stall_at_s need card_stall_ms > 0 "
+                                 "(how long a stall lasts)")
+        if self.card_stall_ms and not patterned:
+            raise ParameterError("card_stall_ms needs a pattern: card_stall_every (every Nth block), "
+                                 "card_stall_chance (a share of the blocks) or card_stall_at_s (rig times)")
 
     def with_overrides(self, values: Mapping[str, object]) -> LoggerRigOptions:
         """A copy with some values changed; unknown names and bad values raise ParameterError."""
@@ -219,7 +235,8 @@ class RigSensors:
     """The logger's I2C parts on the chip's bus, updated once a slice, with a history of what each reported.
 
     History rows (one per slice, at the slice's start time, the values the registers held during it):
-    joint_raw; head/tail accel, gyro, mag counts (3 each); rtc_unix_s.
+    joint_raw; head/tail accel, gyro, mag counts (3 each); rtc_unix_s. keep_history False keeps only the last row
+    (a long soak: an hour of 1 ms slices would hold 3.6 million).
     """
 
     COLUMNS = ("t_s", "joint_raw",
@@ -230,6 +247,7 @@ class RigSensors:
         self.parts = parts
         self.absent = absent
         self.rows: list[tuple] = []
+        self.keep_history = True
 
     def update(self, t_s: float, inputs: SensorInputs) -> None:
         """Give every part its inputs for the slice starting at t_s and record what their registers now hold."""
@@ -240,6 +258,8 @@ class RigSensors:
         head.update(t_s, h.specific_force_m_s2, h.angular_rate_rad_s, h.field_gauss)
         tail.update(t_s, tl.specific_force_m_s2, tl.angular_rate_rad_s, tl.field_gauss)
         rtc.update(t_s)
+        if not self.keep_history:
+            self.rows.clear()
         self.rows.append((t_s, joint, *head.ag.accel_counts, *head.ag.gyro_counts, *head.mag.mag_counts,
                           *tail.ag.accel_counts, *tail.ag.gyro_counts, *tail.mag.mag_counts, rtc.unix_s(t_s)))
 
@@ -425,6 +445,8 @@ class LoggerRig(BackgroundRig):
             if o.card_full >= 0:
                 self.card.set_limit_block(o.card_full)
                 self.card.set_fault(sd.FAULT_FULL)
+            self.stall_cycles = round(o.card_stall_ms * 1e-3 * F_CPU_HZ)
+            self.card.set_stall(self.stall_cycles, o.card_stall_every, o.card_stall_chance, o.card_stall_seed)
             self.sd_slave = self.card.attach_to(self.chip, *SD_CS)  # the chip calls the C model directly
             self.counters: list[Ls7366rModel] = []
             self._attach_counters()
@@ -446,7 +468,9 @@ class LoggerRig(BackgroundRig):
             ("card_removed", o.card_removed_at_s), ("card_reinserted", o.card_reinserted_at_s),
             ("write_error", o.write_error_at_s), ("power_cut", o.power_cut_at_s),
             ("power_restore", o.power_restore_at_s)) if math.isfinite(t))
+        self._events = sorted([*self._events, *((t, "card_stall") for t in o.card_stall_at_s)])
         self.events_done: list[tuple[float, str]] = []  # (rig time, what) of every fault applied
+        self.stalls_done: list[float] = []  # rig time each card stall began (the card's data response)
         self._set_input_pins(0.0)
         super().__init__()
 
@@ -489,9 +513,12 @@ class LoggerRig(BackgroundRig):
             self.apply(what)
 
     def apply(self, what: str) -> None:
-        """Apply a fault now: card_removed, card_reinserted, write_error, write_ok, power_cut or power_restore."""
+        """Apply a fault now: card_removed, card_reinserted, write_error, write_ok, power_cut, power_restore or
+        card_stall (the next data block the card takes stalls for card_stall_ms)."""
         with self._lock:
-            if what == "card_removed":
+            if what == "card_stall":
+                self.card.stall_next(self.stall_cycles)
+            elif what == "card_removed":
                 self.card.set_fault(sd.FAULT_REMOVED)
             elif what == "card_reinserted":
                 self.card.set_fault(sd.FAULT_NONE)
@@ -550,6 +577,8 @@ class LoggerRig(BackgroundRig):
                 else:
                     self._sensor_waits += 1
                 self.chip.run_until(c1 - self._off_cycles)
+                if self.stall_cycles and self.card.stalls != len(self.stalls_done):
+                    self.stalls_done.append((self.card.last_stall_cycle + self._off_cycles) / F_CPU_HZ)
                 if self.relay is not None:
                     self.relay.pump(self.chip)
             elif self.relay is not None:  # the chip is off: what the host sends meanwhile is lost at power-up (reset)
@@ -625,7 +654,8 @@ class LoggerRig(BackgroundRig):
             rows = self.sensors.rows[-1:] if self.sensors.rows else []
             truth = {"t_s": t, "firmware_t_s": t - self.time_off_s(), "powered": self.powered, "run": self.run_level,
                      "wheel_counts": [int(c) for c in self.wheel_counts_at(t)],
-                     "events": [{"t_s": at, "what": what} for at, what in self.events_done]}
+                     "events": [{"t_s": at, "what": what} for at, what in self.events_done],
+                     "card_stalls_s": list(self.stalls_done)}
             if rows:
                 truth.update(zip(RigSensors.COLUMNS[1:], (int(v) for v in rows[0][1:])))
             truth["phi_rad"] = self.sensor_inputs(t).phi_rad

@@ -21,7 +21,7 @@
 #define LOGGER_APP_FW_VERSION "0.1.0"
 
 // RAM: LOGGER_APP_RING_BLOCKS log blocks (a card stall of 8 / 28.6 blocks/s = 0.28 s at 200 Hz with the IMUs on
-// every tick is ridden out) plus one block for the file system, the header and the trailer. Outside a log, downloads
+// every tick is ridden out: 270 ms measured, benchmarks/bench_card_stall.py) plus one block for the file system, the header and the trailer. Outside a log, downloads
 // (`read`) use all of it as the FIFO their chunks wait in while the link sends them: one chunk of PROTO_CHUNK_MAX
 // bytes and the last block of the chunk before fit together, so the card is read while the link is busy.
 #ifndef LOGGER_APP_RING_BLOCKS
@@ -160,6 +160,8 @@ struct LoggerApp {
     LogfmtImu imu_last[2];     // last good IMU values (repeated, flagged, when a read fails)
     uint32_t samples;          // enc records in the log
     uint32_t overruns;         // samples with records lost
+    uint32_t slow_ticks;       // ticks lost since the ring last took one (the card was busy): its card_slow event ...
+    uint32_t slow_from_us;     // ... and the first lost tick's t_us
     uint32_t blocks_written;   // blocks of the log on the card, header and trailer included
     uint32_t records_written;  // records in the data blocks on the card
     uint32_t crc32;            // the closed log's file checksum (valid when crc32_valid)
