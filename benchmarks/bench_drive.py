@@ -80,23 +80,32 @@ def main() -> int:
         raise SystemExit("no BUSY pulses on PD5: is the firmware built with the busy pin?")
     share = busy.sum() / (end_cycle - start_cycle)
     print(f"control steps measured: {n} over {args.seconds:g} emulated s of gait (25 deg, 1.5 Hz, telemetry 100 Hz)")
-    print(f"cycles per control step: mean {busy.mean():.0f}, p99 {np.percentile(busy, 99):.0f}, max {busy.max()} "
-          f"(budget at 1 kHz: {F_CPU_HZ // CONTROL_HZ})")
+    print(
+        f"cycles per control step: mean {busy.mean():.0f}, p99 {np.percentile(busy, 99):.0f}, max {busy.max()} "
+        f"(budget at 1 kHz: {F_CPU_HZ // CONTROL_HZ})"
+    )
     print(f"control loop CPU share at 1 kHz: {100 * share:.1f} %   (goal <= 30 %)")
     nominal = F_CPU_HZ // CONTROL_HZ
-    for name, (c, lv) in (("telemetry lines", (cycles, levels)), ("telemetry and status every 0.2 s",
-                                                                   (poll_cycles, poll_levels))):
+    for name, (c, lv) in (
+        ("telemetry lines", (cycles, levels)),
+        ("telemetry and status every 0.2 s", (poll_cycles, poll_levels)),
+    ):
         gaps = np.diff(c[lv == 1].astype(np.int64))
         late = np.sort(gaps[gaps > nominal + 500]) - nominal
-        print(f"ticks late behind the main loop's replies ({name}): {late.size} of {gaps.size}, by {np.median(late):.0f} "
-              f"cycles median, {late.max()} max" if late.size else f"ticks late ({name}): none")
+        print(
+            f"ticks late behind the main loop's replies ({name}): {late.size} of {gaps.size}, by {np.median(late):.0f} "
+            f"cycles median, {late.max()} max"
+            if late.size
+            else f"ticks late ({name}): none"
+        )
     s = sections(find_drive_firmware())
     flash_max, ram_max, _ = BOARDS["redboard_offline"]
     flash = s.get(".text", 0) + s.get(".data", 0)
     ram = s.get(".data", 0) + s.get(".bss", 0) + s.get(".noinit", 0)
     print(f"image: flash {flash} B ({100 * flash / flash_max:.1f} %), static RAM {ram} B ({100 * ram / ram_max:.1f} %)")
-    print(f"rig speed: {args.seconds / wall:.2f} emulated s per wall s (bench load, goal >= 5); "
-          f"{args.seconds / cpu:.2f} per CPU s")
+    print(
+        f"rig speed: {args.seconds / wall:.2f} emulated s per wall s (bench load, goal >= 5); {args.seconds / cpu:.2f} per CPU s"
+    )
     return 0
 
 

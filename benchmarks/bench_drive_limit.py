@@ -25,8 +25,10 @@ def main() -> int:
     parser.add_argument("--load", default="landfish", choices=["landfish", "bench"])
     parser.add_argument("--seconds", type=float, default=8.0, help="emulated seconds of gait per point")
     args = parser.parse_args()
-    print("| asym | f Hz | a deg | a omega / top rad/s | limited | reaches deg | realized deg (true) | "
-          "phase lag deg | nearest stop deg | tracking RMS deg (lag-free) |")
+    print(
+        "| asym | f Hz | a deg | a omega / top rad/s | limited | reaches deg | realized deg (true) | "
+        "phase lag deg | nearest stop deg | tracking RMS deg (lag-free) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     wall = time.perf_counter()
     for asymmetry in args.asymmetry:
@@ -37,10 +39,13 @@ def main() -> int:
             finally:
                 rig.close()
             m, t = r["motor_limit"], r["truth"]
-            print(f"| {asymmetry:g} | {freq_hz:g} | {amp_deg:g} | {m['needed_rad_s']:.2f} / {m['top_rad_s']:.2f} | "
-                  f"{'yes' if m['limited'] else 'no'} | {m['reach_amp_deg']:.2f} | {t['realized_amp_deg']:.2f} | "
-                  f"{t['phase_lag_deg']:.2f} | {t['stop_clearance_deg']:.2f} | {t['tracking_rms_deg']:.2f} "
-                  f"({t['shape_tracking_rms_deg']:.2f}) |", flush=True)
+            print(
+                f"| {asymmetry:g} | {freq_hz:g} | {amp_deg:g} | {m['needed_rad_s']:.2f} / {m['top_rad_s']:.2f} | "
+                f"{'yes' if m['limited'] else 'no'} | {m['reach_amp_deg']:.2f} | {t['realized_amp_deg']:.2f} | "
+                f"{t['phase_lag_deg']:.2f} | {t['stop_clearance_deg']:.2f} | {t['tracking_rms_deg']:.2f} "
+                f"({t['shape_tracking_rms_deg']:.2f}) |",
+                flush=True,
+            )
     print(f"\n{len(args.asymmetry) * len(GRID)} runs in {time.perf_counter() - wall:.0f} s wall")
     return 0
 

@@ -36,10 +36,15 @@ from hil_sim.rig.logger_rig import LoggerRig, LoggerRigOptions  # noqa: E402
 from host.board_session import connect_logger  # noqa: E402
 
 # Vector numbers (avr-libc's <avr/iom328p.h>, <avr/iom2560.h>) of the interrupts the two firmwares use.
-DRIVE_VECTORS = {1: "INT0 (encoder)", 2: "INT1 (encoder)", 7: "TIMER2_COMPA (1 kHz tick)", 18: "USART_RX",
-                 19: "USART_UDRE"}
-LOGGER_VECTORS = {11: "PCINT2 (wheel encoders)", 20: "TIMER1_OVF", 25: "USART0_RX", 26: "USART0_UDRE",
-                  32: "TIMER3_COMPA (sampling tick)", 39: "TWI"}
+DRIVE_VECTORS = {1: "INT0 (encoder)", 2: "INT1 (encoder)", 7: "TIMER2_COMPA (1 kHz tick)", 18: "USART_RX", 19: "USART_UDRE"}
+LOGGER_VECTORS = {
+    11: "PCINT2 (wheel encoders)",
+    20: "TIMER1_OVF",
+    25: "USART0_RX",
+    26: "USART0_UDRE",
+    32: "TIMER3_COMPA (sampling tick)",
+    39: "TWI",
+}
 
 
 def snapshot(chip: Chip, vectors) -> dict:
@@ -59,15 +64,22 @@ def report(title: str, before: dict, after: dict, names: dict[int, str]) -> None
             print(f"  {name:28s} {n / seconds:9.0f} /s  {cycles / n:7.1f} cycles each  {100 * cycles / span:5.1f} % CPU")
     n = after[None].entries - before[None].entries
     cycles = after[None].cycles - before[None].cycles
-    print(f"  {'all interrupts':28s} {n / seconds:9.0f} /s  {cycles / max(n, 1):7.1f} cycles each  "
-          f"{100 * cycles / span:5.1f} % CPU", flush=True)
+    print(
+        f"  {'all interrupts':28s} {n / seconds:9.0f} /s  {cycles / max(n, 1):7.1f} cycles each  "
+        f"{100 * cycles / span:5.1f} % CPU",
+        flush=True,
+    )
 
 
 def turning_wheels(edges_per_s: float, start_s: float, hold_s: float, ramp_s: float = 0.2) -> WheelSet:
     """The three wheels at edges_per_s, 97 % and 94 % of it (the middle one backwards) from start_s + ramp_s on."""
     speeds = [edges_per_s * f * 2 * math.pi / CPR for f in (1.0, 0.97, 0.94)]
-    return WheelSet([WheelEncoder(SpeedProfile.trapezoids([(hold_s + ramp_s, s * sign)], start_s, ramp_s), CPR)
-                     for s, sign in zip(speeds, (1, -1, 1))])
+    return WheelSet(
+        [
+            WheelEncoder(SpeedProfile.trapezoids([(hold_s + ramp_s, s * sign)], start_s, ramp_s), CPR)
+            for s, sign in zip(speeds, (1, -1, 1))
+        ]
+    )
 
 
 def bench_drive(seconds: float, simavr: bool) -> None:
@@ -115,13 +127,18 @@ def bench_logger(edges_per_s: int, seconds: float, simavr: bool) -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--edges-per-s", type=int, default=38_000, help="each wheel's edge rate (default 38,000)")
-    parser.add_argument("--seconds", type=float, default=1.0, help="emulated seconds measured (the logger: at rest, "
-                        "then as many logging)")
+    parser.add_argument(
+        "--seconds", type=float, default=1.0, help="emulated seconds measured (the logger: at rest, then as many logging)"
+    )
     parser.add_argument("--simavr", action="store_true", help="simavr 1.6's own interrupt timing (zero-cycle entry)")
     args = parser.parse_args()
     wall = time.perf_counter()
-    print("interrupt timing:", "simavr 1.6's own (zero-cycle entry and wake-up)" if args.simavr else
-          "the datasheets' (response 4 cycles on the 328P, 5 on the 2560, as many again from sleep)")
+    print(
+        "interrupt timing:",
+        "simavr 1.6's own (zero-cycle entry and wake-up)"
+        if args.simavr
+        else "the datasheets' (response 4 cycles on the 328P, 5 on the 2560, as many again from sleep)",
+    )
     bench_drive(args.seconds, args.simavr)
     bench_logger(args.edges_per_s, args.seconds, args.simavr)
     print(f"({time.perf_counter() - wall:.0f} s wall)")

@@ -61,8 +61,14 @@ def measure_run(seconds: float) -> dict:
         emulated = rig.time_s - t_emu0
         drive.stop()
         logger.stop()
-    return {"speed": emulated / wall, "cpu_speed": emulated / cpu, "wall_s": wall, "emulated_s": emulated,
-            "drive_chip_share": totals["drive"] / wall, "logger_chip_share": totals["logger"] / wall}
+    return {
+        "speed": emulated / wall,
+        "cpu_speed": emulated / cpu,
+        "wall_s": wall,
+        "emulated_s": emulated,
+        "drive_chip_share": totals["drive"] / wall,
+        "logger_chip_share": totals["logger"] / wall,
+    }
 
 
 def measure_trial(duration_s: float) -> float:
@@ -70,8 +76,9 @@ def measure_trial(duration_s: float) -> float:
     params = load_params()
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
-        result = run_trial(TrialSpec(1.5, 25.0, duration_s=duration_s), Path(out),
-                           functools.partial(robot_on_rig, VirtualRig(), params), params)
+        result = run_trial(
+            TrialSpec(1.5, 25.0, duration_s=duration_s), Path(out), functools.partial(robot_on_rig, VirtualRig(), params), params
+        )
         wall = time.perf_counter() - t0
     if result["status"] != "ok":
         raise SystemExit(f"the trial failed: {result['reason']}")
@@ -88,13 +95,17 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     runs = [measure_run(args.seconds) for _ in range(max(1, args.repeats))]
     best = max(runs, key=lambda r: r["speed"])
-    print(f"virtual landfish, both chips + plant, gait 25 deg / 1.5 Hz, logging at 200 Hz: "
-          f"{best['speed']:.2f} emulated s per wall s (best of {len(runs)}: "
-          f"{', '.join(format(r['speed'], '.2f') for r in runs)}); per CPU s of the process: "
-          f"{', '.join(format(r['cpu_speed'], '.2f') for r in runs)}")
-    print(f"  wall time: RedBoard emulation {100 * best['drive_chip_share']:.0f} %, Mega emulation "
-          f"{100 * best['logger_chip_share']:.0f} %, the rest (plant, wheels, sensors, lock step) "
-          f"{100 * (1 - best['drive_chip_share'] - best['logger_chip_share']):.0f} %")
+    print(
+        f"virtual landfish, both chips + plant, gait 25 deg / 1.5 Hz, logging at 200 Hz: "
+        f"{best['speed']:.2f} emulated s per wall s (best of {len(runs)}: "
+        f"{', '.join(format(r['speed'], '.2f') for r in runs)}); per CPU s of the process: "
+        f"{', '.join(format(r['cpu_speed'], '.2f') for r in runs)}"
+    )
+    print(
+        f"  wall time: RedBoard emulation {100 * best['drive_chip_share']:.0f} %, Mega emulation "
+        f"{100 * best['logger_chip_share']:.0f} %, the rest (plant, wheels, sensors, lock step) "
+        f"{100 * (1 - best['drive_chip_share'] - best['logger_chip_share']):.0f} %"
+    )
     if args.trial:
         print(f"one 45 s virtual trial, end to end: {measure_trial(45.0):.1f} s wall")
     if args.study:
@@ -103,8 +114,7 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             result = run_study(study_specs(duration_s=args.study_duration), Path(out), runner)
             wall = time.perf_counter() - t0
-        print(f"the 15-trial virtual study at {args.study_duration:g} s per trial: {wall / 60:.1f} min wall "
-              f"({result})")
+        print(f"the 15-trial virtual study at {args.study_duration:g} s per trial: {wall / 60:.1f} min wall ({result})")
     return 0
 
 

@@ -35,9 +35,19 @@ def trial_script(seconds: float, rate_hz: int, decimation: int, seed: int = 1) -
     wheels = np.cumsum(rng.integers(0, 40, (n, 3)), axis=0)
     joint = (2048 + 400 * np.sin(np.arange(n) * 2 * np.pi * 1.5 / rate_hz)).astype(int)
     imu = rng.integers(-2000, 2000, (n, 9))
-    lines = ["log_id 0xbe4c0001", "board mega_logger", "fw 0.1.0", "build bench", "rtc 2026 12 15 13 26 0 1",
-             "t0_us 0", f"rate_hz {rate_hz}", f"imu_decimation {decimation}", "meta trial_id=bench", "meta amp_deg=25",
-             "meta freq_hz=1.5"]
+    lines = [
+        "log_id 0xbe4c0001",
+        "board mega_logger",
+        "fw 0.1.0",
+        "build bench",
+        "rtc 2026 12 15 13 26 0 1",
+        "t0_us 0",
+        f"rate_hz {rate_hz}",
+        f"imu_decimation {decimation}",
+        "meta trial_id=bench",
+        "meta amp_deg=25",
+        "meta freq_hz=1.5",
+    ]
     for i in range(n):
         t = i * period_us
         lines.append(f"enc {t} {wheels[i, 0]} {wheels[i, 1]} {wheels[i, 2]} {joint[i]} {int(i > rate_hz)}")
@@ -79,8 +89,13 @@ int main() {
     for (;;) {}
 }
 """
-AVR_CALLS = ["header block (render one)", "finish a block (CRC-16 + CRC-32)", "append an enc record",
-             "append an IMU record", "finish a data block"]
+AVR_CALLS = [
+    "header block (render one)",
+    "finish a block (CRC-16 + CRC-32)",
+    "append an enc record",
+    "append an IMU record",
+    "finish a data block",
+]
 
 
 def avr_cycles(tmp: Path) -> list[int] | None:
@@ -93,9 +108,19 @@ def avr_cycles(tmp: Path) -> list[int] | None:
     src.write_text(AVR_MAIN)
     lib = ROOT / "firmware" / "lib"
     elf = tmp / "avr_main.elf"
-    cmd = ["avr-g++", "-mmcu=atmega2560", "-Os", "-std=gnu++11", f"-I{lib / 'logfmt'}", f"-I{lib / 'proto'}",
-           str(src), *map(str, sorted((lib / "logfmt").glob("*.cpp"))), str(lib / "proto" / "proto_crc16.cpp"),
-           "-o", str(elf)]
+    cmd = [
+        "avr-g++",
+        "-mmcu=atmega2560",
+        "-Os",
+        "-std=gnu++11",
+        f"-I{lib / 'logfmt'}",
+        f"-I{lib / 'proto'}",
+        str(src),
+        *map(str, sorted((lib / "logfmt").glob("*.cpp"))),
+        str(lib / "proto" / "proto_crc16.cpp"),
+        "-o",
+        str(elf),
+    ]
     try:
         if subprocess.run(cmd, capture_output=True, timeout=300).returncode != 0:
             return None
@@ -107,7 +132,7 @@ def avr_cycles(tmp: Path) -> list[int] | None:
         return None
     rises = cycles[levels == 1].astype(np.int64)
     falls = cycles[levels == 0].astype(np.int64)
-    return (falls[:len(rises)] - rises).tolist()
+    return (falls[: len(rises)] - rises).tolist()
 
 
 def main() -> int:
@@ -128,13 +153,17 @@ def main() -> int:
             path = Path(tmp) / f"rate_{rate}_{dec}.bin"
             sample_logs.write(tool, trial_script(20.0, rate, dec), path)
             blocks_s = parse_log(path.read_bytes()).report.data_blocks / 20.0
-            print(f"{rate} Hz, IMUs every {dec}: {payload:,.0f} record bytes/s, {blocks_s:.1f} blocks/s "
-                  f"= {blocks_s * BLOCK_SIZE / 1024:.1f} KiB/s on the card")
+            print(
+                f"{rate} Hz, IMUs every {dec}: {payload:,.0f} record bytes/s, {blocks_s:.1f} blocks/s "
+                f"= {blocks_s * BLOCK_SIZE / 1024:.1f} KiB/s on the card"
+            )
         per_s = (len(data) - (log.header.header_blocks + 1) * BLOCK_SIZE) / 45.0
-        print(f"45 s trial at 200 Hz, IMUs every 2nd tick: {len(data):,} bytes, {log.report.data_blocks} data blocks "
-              f"({log.report.data_blocks / 45:.1f} blocks/s, {per_s / 1024:.2f} KiB/s measured), "
-              f"{sum(log.report.records.values())} records, checksum {log.report.checksum} "
-              f"(crc32 {printed['crc32']:08x})")
+        print(
+            f"45 s trial at 200 Hz, IMUs every 2nd tick: {len(data):,} bytes, {log.report.data_blocks} data blocks "
+            f"({log.report.data_blocks / 45:.1f} blocks/s, {per_s / 1024:.2f} KiB/s measured), "
+            f"{sum(log.report.records.values())} records, checksum {log.report.checksum} "
+            f"(crc32 {printed['crc32']:08x})"
+        )
 
         cycles = avr_cycles(Path(tmp))
         if cycles is None:
@@ -152,8 +181,10 @@ def main() -> int:
             log = parse_log(data)
             best = min(best, time.perf_counter() - start)
         records = sum(log.report.records.values())
-        print(f"parse: {len(data) / 1e6:.1f} MB ({records:,} records, {log.report.data_blocks:,} data blocks) in "
-              f"{best * 1000:.0f} ms: {len(data) / 1e6 / best:.1f} MB/s, {records / best / 1e6:.2f} M records/s")
+        print(
+            f"parse: {len(data) / 1e6:.1f} MB ({records:,} records, {log.report.data_blocks:,} data blocks) in "
+            f"{best * 1000:.0f} ms: {len(data) / 1e6 / best:.1f} MB/s, {records / best / 1e6:.2f} M records/s"
+        )
         assert log.report.clean
     return 0
 

@@ -38,7 +38,7 @@ def baseline_next_block(buf: bytes, after: int) -> int | None:
     n = len(buf)
     aligned = None
     for offset in range(after + BLOCK_SIZE, n - BLOCK_SIZE + 1, BLOCK_SIZE):
-        if buf[offset:offset + 4] == MAGIC and check_block(buf, offset)[0] is not None:
+        if buf[offset : offset + 4] == MAGIC and check_block(buf, offset)[0] is not None:
             aligned = offset
             break
     limit = aligned if aligned is not None else n - BLOCK_SIZE + 1
@@ -100,10 +100,12 @@ def main() -> int:
         tool = sample_logs.build(tmp)
         path = Path(tmp) / "long.bin"
         sample_logs.write(tool, trial_script(60.0 * args.minutes, 500, 5, seed=2), path)
-        files = {f"{size / 1e6:.0f} MB of block magics": MAGIC * (size // 4),
-                 f"{size / 1e6:.0f} MB of random bytes": random.Random(11).randbytes(size),
-                 f"{size / 1e6:.0f} MB of forged heads, one per 512 bytes, bad CRCs": forged_heads(size),
-                 f"valid log, {args.minutes:g} min at 500 Hz": path.read_bytes()}
+        files = {
+            f"{size / 1e6:.0f} MB of block magics": MAGIC * (size // 4),
+            f"{size / 1e6:.0f} MB of random bytes": random.Random(11).randbytes(size),
+            f"{size / 1e6:.0f} MB of forged heads, one per 512 bytes, bad CRCs": forged_heads(size),
+            f"valid log, {args.minutes:g} min at 500 Hz": path.read_bytes(),
+        }
     for name, data in files.items():
         mb = len(data) / 1e6
         new_s, new = best_time(_scan, data, args.repeat)

@@ -42,8 +42,8 @@ from host.logs import parse_log  # noqa: E402
 from tools.logfmt_tool import sample_logs  # noqa: E402
 
 CPR = 20480
-RUN_AFTER_S = 0.2    # the RUN edge, after the log has started (emulated seconds)
-MOVE_AFTER_S = 0.5   # the wheels start turning
+RUN_AFTER_S = 0.2  # the RUN edge, after the log has started (emulated seconds)
+MOVE_AFTER_S = 0.5  # the wheels start turning
 RAMP_S = 0.2
 HOLD_S = 1.0
 LINE_BYTES_S = 100_000
@@ -59,8 +59,9 @@ def make_rig(**kwargs) -> LoggerRig:
     return rig
 
 
-def run_trial(wheels_from: Callable[[float], WheelSet], sample_hz: int, end_after_s: float, tmp: Path,
-              wheel_counters: str = "ls7366r"):
+def run_trial(
+    wheels_from: Callable[[float], WheelSet], sample_hz: int, end_after_s: float, tmp: Path, wheel_counters: str = "ls7366r"
+):
     """A trial: the log started, then (timed from there, so the host's wall-clock set-up cannot race the emulated
     clock) the RUN edge, the wheels from wheels_from(start_s), the stop at end_after_s.
     Returns (log, stop reply, rig, emulated s per wall s while logging, rig time of the RUN edge, CPU busy share
@@ -95,13 +96,14 @@ def check(log, stopped, rig, sample_hz: int, rest_from_s: float, run_at_s: float
     period = 1_000_000 / sample_hz
     n = np.arange(t_us.size)
     fit_period, fit_start = np.polyfit(n, t_us, 1)
-    result = {"overruns": int(stopped["overruns"]) + int(log.report.dropped_records),
-              "period_ok": abs(fit_period - period) <= 1e-5 * period,
-              "jitter_us": float(np.abs(t_us - (fit_start + fit_period * n)).max())}
+    result = {
+        "overruns": int(stopped["overruns"]) + int(log.report.dropped_records),
+        "period_ok": abs(fit_period - period) <= 1e-5 * period,
+        "jitter_us": float(np.abs(t_us - (fit_start + fit_period * n)).max()),
+    }
     rises = [e for e in log.events if e.kind == "run_edge" and e.value == 1]
     if not rises:  # the RUN edge's event was lost: the clocks cannot be aligned
-        return {**result, "missed_counts": -1, "exact_share": float("nan"),
-                "overruns": result["overruns"] or -1}
+        return {**result, "missed_counts": -1, "exact_share": float("nan"), "overruns": result["overruns"] or -1}
     offset = rises[0].t_us * 1e-6 - run_at_s
     t = t_us * 1e-6 - offset
     logged = np.stack([enc.raw[f"wheel_{n}_counts"] for n in ("fl", "fr", "r")], axis=1).astype(np.int64)
@@ -124,8 +126,10 @@ def check(log, stopped, rig, sample_hz: int, rest_from_s: float, run_at_s: float
 def describe(r: dict) -> str:
     if r["missed_counts"] < 0:
         return f"no RUN edge in the log (events lost), overruns {r['overruns']}, jitter {r['jitter_us']:.1f} us"
-    return (f"missed counts {r['missed_counts']}, samples exactly the truth {r['exact_share']:.4f}, overruns "
-            f"{r['overruns']}, period {'ok' if r['period_ok'] else 'WRONG'}, jitter {r['jitter_us']:.1f} us")
+    return (
+        f"missed counts {r['missed_counts']}, samples exactly the truth {r['exact_share']:.4f}, overruns "
+        f"{r['overruns']}, period {'ok' if r['period_ok'] else 'WRONG'}, jitter {r['jitter_us']:.1f} us"
+    )
 
 
 def edge_rate_wheels(edges_per_s: float) -> Callable[[float], WheelSet]:
@@ -133,8 +137,12 @@ def edge_rate_wheels(edges_per_s: float) -> Callable[[float], WheelSet]:
     speeds = [edges_per_s * f * 2 * math.pi / CPR for f in (1.0, 0.97, 0.94)]
 
     def wheels(start_s: float) -> WheelSet:
-        return WheelSet([WheelEncoder(SpeedProfile.trapezoids([(HOLD_S + RAMP_S, s * sign)], start_s, RAMP_S), CPR)
-                         for s, sign in zip(speeds, (1, -1, 1))])
+        return WheelSet(
+            [
+                WheelEncoder(SpeedProfile.trapezoids([(HOLD_S + RAMP_S, s * sign)], start_s, RAMP_S), CPR)
+                for s, sign in zip(speeds, (1, -1, 1))
+            ]
+        )
 
     return wheels
 
@@ -143,13 +151,15 @@ def bench_edge_rate(rates: list[int], tmp: Path, wheel_counters: str) -> int:
     best = 0
     for rate in rates:
         rest_after_s = MOVE_AFTER_S + HOLD_S + 2 * RAMP_S
-        log, stopped, rig, speed, run_at_s, busy = run_trial(edge_rate_wheels(rate), 200, rest_after_s + 0.3, tmp,
-                                                             wheel_counters)
+        log, stopped, rig, speed, run_at_s, busy = run_trial(edge_rate_wheels(rate), 200, rest_after_s + 0.3, tmp, wheel_counters)
         r = check(log, stopped, rig, 200, run_at_s - RUN_AFTER_S + rest_after_s, run_at_s)
         rig.close()
         ok = r["missed_counts"] == 0 and r["overruns"] == 0
-        print(f"  {rate:7d} edges/s per wheel ({3 * rate:7d} in all, {rate * 2 * math.pi / CPR * 0.035:.2f} m/s): "
-              f"{describe(r)}, CPU busy {busy:.1%}  (rig {speed:.2f}x real time)", flush=True)
+        print(
+            f"  {rate:7d} edges/s per wheel ({3 * rate:7d} in all, {rate * 2 * math.pi / CPR * 0.035:.2f} m/s): "
+            f"{describe(r)}, CPU busy {busy:.1%}  (rig {speed:.2f}x real time)",
+            flush=True,
+        )
         if not ok:
             break
         best = rate
@@ -180,8 +190,11 @@ def bench_download(tmp: Path, card_mb: int, cluster_kib: int) -> dict:
     tool = sample_logs.build(tmp)
     script = ["log_id 0x5eed3333", "board mega_logger", "fw 0.1.0", "build bench", "rate_hz 1000", "imu_decimation 1"]
     for i in range(15_000):
-        script += [f"enc {1000 * i} {i} {-i} {i} 0 1", f"imu_head {1000 * i + 100} 1 2 3 4 5 6 7 8 9 3",
-                   f"imu_tail {1000 * i + 200} 9 8 7 6 5 4 3 2 1 3"]
+        script += [
+            f"enc {1000 * i} {i} {-i} {i} 0 1",
+            f"imu_head {1000 * i + 100} 1 2 3 4 5 6 7 8 9 3",
+            f"imu_tail {1000 * i + 200} 9 8 7 6 5 4 3 2 1 3",
+        ]
     script.append("close 0")
     sample_logs.write(tool, "\n".join(script) + "\n", tmp / "big.bin")
     data = (tmp / "big.bin").read_bytes()
@@ -189,6 +202,7 @@ def bench_download(tmp: Path, card_mb: int, cluster_kib: int) -> dict:
     out = tmp / "out"
     marks = {}
     with make_rig(image=image) as rig, connect_logger(rig) as session:
+
         def progress(done: int, total: int) -> None:
             if "first_s" not in marks:  # before the first request goes out
                 marks["first_s"], marks["first_tx"] = rig.time_s, rig.chip.irq_counts(USART0_UDRE_VECTOR)
@@ -204,23 +218,36 @@ def bench_download(tmp: Path, card_mb: int, cluster_kib: int) -> dict:
     chunk = CODEC_CHUNK_MAX
     wire = len(data) + sum(reply_bytes(at, min(chunk, len(data) - at)) for at in range(0, len(data), chunk))
     tx_bytes = marks["last_tx"].entries - marks["first_tx"].entries
-    return {"transfer": len(data) / transfer_s / LINE_BYTES_S, "whole": len(data) / whole_s / LINE_BYTES_S,
-            "cycles_per_byte": transfer_s * F_CPU_HZ / wire, "bytes": len(data), "chunks": result.chunks,
-            "tx_isr_cycles": (marks["last_tx"].cycles - marks["first_tx"].cycles) / max(tx_bytes, 1)}
+    return {
+        "transfer": len(data) / transfer_s / LINE_BYTES_S,
+        "whole": len(data) / whole_s / LINE_BYTES_S,
+        "cycles_per_byte": transfer_s * F_CPU_HZ / wire,
+        "bytes": len(data),
+        "chunks": result.chunks,
+        "tx_isr_cycles": (marks["last_tx"].cycles - marks["first_tx"].cycles) / max(tx_bytes, 1),
+    }
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps")
-    parser.add_argument("--edge-rates", type=lambda text: [int(r) for r in text.split(",")], metavar="R1,R2,...",
-                        help="edge rates per wheel to try, in order, up to the first that misses counts")
-    parser.add_argument("--simavr-irq", action="store_true",
-                        help="simavr 1.6's own interrupt timing, a zero-cycle entry and wake-up (the figures before the "
-                        "bridge charged the datasheets' interrupt response)")
+    parser.add_argument(
+        "--edge-rates",
+        type=lambda text: [int(r) for r in text.split(",")],
+        metavar="R1,R2,...",
+        help="edge rates per wheel to try, in order, up to the first that misses counts",
+    )
+    parser.add_argument(
+        "--simavr-irq",
+        action="store_true",
+        help="simavr 1.6's own interrupt timing, a zero-cycle entry and wake-up (the figures before the "
+        "bridge charged the datasheets' interrupt response)",
+    )
     args = parser.parse_args()
     OPTIONS["simavr_irq"] = args.simavr_irq
-    edge_rates = [10_000, 30_000, 50_000] if args.quick else [10_000, 20_000, 30_000, 40_000, 50_000, 60_000, 70_000,
-                                                                80_000, 100_000]
+    edge_rates = (
+        [10_000, 30_000, 50_000] if args.quick else [10_000, 20_000, 30_000, 40_000, 50_000, 60_000, 70_000, 80_000, 100_000]
+    )
     counter_rates = [60_000, 170_000] if args.quick else [60_000, 120_000, 170_000, 200_000, 300_000]
     edge_rates = args.edge_rates or edge_rates
     sample_rates = [200, 500, 1000] if args.quick else [200, 400, 600, 700, 800, 900, 1000]
@@ -235,20 +262,26 @@ def main() -> int:
         best_hz = bench_sample_rate(sample_rates, tmp)
         print("download (1 MiB log, 4 KiB chunks):")
         downloads = {}
-        for card_mb, cluster_kib, label in ((4096, 32, "4 GiB card, 32 KiB clusters"),
-                                            (64, 0, "64 MiB card, 512-byte clusters")):
+        for card_mb, cluster_kib, label in ((4096, 32, "4 GiB card, 32 KiB clusters"), (64, 0, "64 MiB card, 512-byte clusters")):
             d = downloads[label] = bench_download(tmp, card_mb, cluster_kib)
-            print(f"  {label}: {d['transfer']:.3f} of the line rate over the transfer, {d['whole']:.3f} over the whole "
-                  f"call; {d['cycles_per_byte']:.1f} cycles per byte on the wire ({d['chunks']} chunks); the UART "
-                  f"transmit interrupt {d['tx_isr_cycles']:.1f} cycles a byte", flush=True)
+            print(
+                f"  {label}: {d['transfer']:.3f} of the line rate over the transfer, {d['whole']:.3f} over the whole "
+                f"call; {d['cycles_per_byte']:.1f} cycles per byte on the wire ({d['chunks']} chunks); the UART "
+                f"transmit interrupt {d['tx_isr_cycles']:.1f} cycles a byte",
+                flush=True,
+            )
     for name, best in (("pcint_x4", best_edges), ("ls7366r_x4", best_counters)):
-        print(f"highest edge rate with zero missed counts, {name}: {best} edges/s per wheel "
-              f"({best * 2 * math.pi / CPR * 0.035:.3f} m/s on a 70 mm wheel)")
+        print(
+            f"highest edge rate with zero missed counts, {name}: {best} edges/s per wheel "
+            f"({best * 2 * math.pi / CPR * 0.035:.3f} m/s on a 70 mm wheel)"
+        )
     print(f"highest sample rate with zero overruns: {best_hz} Hz")
     big, small = downloads.values()
-    print(f"download throughput: {big['transfer']:.3f} of the 1,000,000 baud line rate over the transfer "
-          f"({big['bytes']} bytes, 4 GiB card; {small['transfer']:.3f} on a 64 MiB card with 512-byte clusters); "
-          f"4 KiB chunks with their reply lines carry at most 0.983 (160 cycles a byte)")
+    print(
+        f"download throughput: {big['transfer']:.3f} of the 1,000,000 baud line rate over the transfer "
+        f"({big['bytes']} bytes, 4 GiB card; {small['transfer']:.3f} on a 64 MiB card with 512-byte clusters); "
+        f"4 KiB chunks with their reply lines carry at most 0.983 (160 cycles a byte)"
+    )
     return 0
 
 

@@ -37,8 +37,16 @@ def baseline_trial(params, freq_hz: float, amp_deg: float) -> tuple[float, float
     phi = SinePhi(math.radians(amp_deg), freq_hz)
     t_eval = np.arange(int(DURATION_S * 200) + 1) / 200.0
     start = time.perf_counter()
-    sol = solve_ivp(imposed_derivatives, (0.0, DURATION_S), [0.0, 0.0, 0.0, 0.0], method="RK45", rtol=1e-9,
-                    atol=1e-12, t_eval=t_eval, args=(phi, params))
+    sol = solve_ivp(
+        imposed_derivatives,
+        (0.0, DURATION_S),
+        [0.0, 0.0, 0.0, 0.0],
+        method="RK45",
+        rtol=1e-9,
+        atol=1e-12,
+        t_eval=t_eval,
+        args=(phi, params),
+    )
     elapsed = time.perf_counter() - start
     xdot = sol.y[3] * np.cos(sol.y[2])
     return steady_state_velocity(sol.t, sol.y[0], phi.period_s, WINDOW_S, xdot_m_s=xdot).v_ss_m_s, elapsed
@@ -65,8 +73,17 @@ def main() -> int:
     landfish = Path(sys.executable).with_name("landfish")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "grid.csv"
-        command = [str(landfish), "sweep", "--freqs", ",".join(map(repr, map(float, freqs))),
-                   "--amps-deg", ",".join(map(repr, map(float, amps))), "--out", str(out), "--json"]
+        command = [
+            str(landfish),
+            "sweep",
+            "--freqs",
+            ",".join(map(repr, map(float, freqs))),
+            "--amps-deg",
+            ",".join(map(repr, map(float, amps))),
+            "--out",
+            str(out),
+            "--json",
+        ]
         start = time.perf_counter()
         subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
         sweep_s = time.perf_counter() - start
@@ -77,16 +94,18 @@ def main() -> int:
     worst = max(abs(rows[(float(f), float(a))] - v) / abs(v) for (f, a), (v, _) in baseline.items())
 
     print(f"machine: {os.cpu_count()} cores, {sys.version.split()[0]}")
-    print(f"baseline  solve_ivp RK45 rtol 1e-9, NumPy RHS: {base_per_trial * 1e3:9.1f} ms per 45 s trial "
-          f"(mean of {len(baseline)})")
-    print(f"landfish  sweep, {args.grid}x{args.grid} = {n_trials} trials: {sweep_s:7.1f} s total, "
-          f"{ours_per_trial * 1e3:6.2f} ms per trial (wall, all cores, whole command)")
+    print(
+        f"baseline  solve_ivp RK45 rtol 1e-9, NumPy RHS: {base_per_trial * 1e3:9.1f} ms per 45 s trial (mean of {len(baseline)})"
+    )
+    print(
+        f"landfish  sweep, {args.grid}x{args.grid} = {n_trials} trials: {sweep_s:7.1f} s total, "
+        f"{ours_per_trial * 1e3:6.2f} ms per trial (wall, all cores, whole command)"
+    )
     print(f"ratio     baseline / landfish per trial: {base_per_trial / ours_per_trial:7.0f}x   (target >= 150x)")
     print(f"grid time {sweep_s:.1f} s for {n_trials} trials                  (target <= 60 s for 10,000)")
     cores = os.cpu_count() or 1
     print(f"per core  baseline / (landfish x {cores} cores): {base_per_trial / (ours_per_trial * cores):7.0f}x")
-    print(f"accuracy  worst |v_ss - v_ss_baseline| / v_ss_baseline at {len(baseline)} points: {worst:.1e} "
-          f"(target <= 5e-3)")
+    print(f"accuracy  worst |v_ss - v_ss_baseline| / v_ss_baseline at {len(baseline)} points: {worst:.1e} (target <= 5e-3)")
     for (f, a), (v, s) in baseline.items():
         print(f"          {f:6.3f} Hz {a:6.2f} deg: baseline {v:.6f} m/s ({s:.2f} s), landfish {rows[(f, a)]:.6f} m/s")
     return 0

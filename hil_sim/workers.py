@@ -53,8 +53,12 @@ def worker_pool(max_workers: int, start_method: str) -> Iterator[ProcessPoolExec
     """A ProcessPoolExecutor whose workers end with the parent; leaving the block on an exception ends them at once,
     leaving it normally waits for their work. start_method: "fork" (cheap, for pure computation) or "spawn" (a fresh
     interpreter: no threads, ports or emulators inherited)."""
-    pool = ProcessPoolExecutor(max_workers=max_workers, mp_context=multiprocessing.get_context(start_method),
-                               initializer=_start_worker, initargs=(os.getpid(),))
+    pool = ProcessPoolExecutor(
+        max_workers=max_workers,
+        mp_context=multiprocessing.get_context(start_method),
+        initializer=_start_worker,
+        initargs=(os.getpid(),),
+    )
     try:
         yield pool
     except BaseException:

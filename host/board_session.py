@@ -60,8 +60,9 @@ class VirtualRig:
     record: Path | None = None
 
 
-def rig_choice(rig: str | None, rig_sets: list[str], ports: Mapping[str, str | None],
-               record: Path | None = None) -> VirtualRig | None:
+def rig_choice(
+    rig: str | None, rig_sets: list[str], ports: Mapping[str, str | None], record: Path | None = None
+) -> VirtualRig | None:
     """The rig the arguments name: a VirtualRig for `--rig virtual`, None for serial ports (every one given).
 
     ports maps each port option to its value ({"--port": ...}, or {"--drive-port": ..., "--logger-port": ...}).
@@ -148,8 +149,7 @@ def build_rig(board: str, virtual: VirtualRig, params: Params | None = None):
 
 def _line(rig, board: str) -> RigLine:
     """A board's link on the rig's clock (host.transport.RigLine), named for recordings."""
-    return RigLine(rig, boards.rig_links(_kind(rig), rig)[board], f"virtual {board}", timeout_s=LINE_TIMEOUT_S,
-                   board=board)
+    return RigLine(rig, boards.rig_links(_kind(rig), rig)[board], f"virtual {board}", timeout_s=LINE_TIMEOUT_S, board=board)
 
 
 def _kind(rig) -> str:
@@ -233,7 +233,10 @@ def robot_on_ports(drive_port: str, logger_port: str, params: Params | None = No
 
 @contextlib.contextmanager
 def robot_on_rig(
-    virtual: VirtualRig, params: Params | None = None, drive_elf: Path | None = None, logger_elf: Path | None = None,
+    virtual: VirtualRig,
+    params: Params | None = None,
+    drive_elf: Path | None = None,
+    logger_elf: Path | None = None,
     record: Path | None = None,
 ) -> Iterator[RobotSession]:
     """A fresh virtual landfish, both boards connected and identified (and recorded into record, or virtual.record);
@@ -241,8 +244,10 @@ def robot_on_rig(
     record = record or virtual.record
     with landfish_rig(virtual, params, drive_elf, logger_elf) as rig:
         try:
-            with (recording(record, "landfish", dict(virtual.sets), rig, params, drive_elf, logger_elf),
-                  connect_robot(rig, params) as session):
+            with (
+                recording(record, "landfish", dict(virtual.sets), rig, params, drive_elf, logger_elf),
+                connect_robot(rig, params) as session,
+            ):
                 yield session
         finally:
             rig.remove_image()
@@ -252,8 +257,9 @@ def robot_on_rig(
 
 
 @contextlib.contextmanager
-def open_drive(port: str | None, rig: str | None, rig_sets: list[str], params: Params | None = None,
-               record: Path | None = None) -> Iterator[DriveSession]:
+def open_drive(
+    port: str | None, rig: str | None, rig_sets: list[str], params: Params | None = None, record: Path | None = None
+) -> Iterator[DriveSession]:
     """A DriveSession on --port PATH or --rig virtual (--rig-set: the plant's values; --record FILE: its links
     recorded); the rig is freed afterwards."""
     virtual = rig_choice(rig, rig_sets, {"--port": port}, record)
@@ -261,14 +267,18 @@ def open_drive(port: str | None, rig: str | None, rig_sets: list[str], params: P
         with drive_on_port(port, params) as session:
             yield session
         return
-    with (drive_rig(virtual) as emulated, recording(virtual.record, "drive", dict(virtual.sets), emulated),
-          connect_drive(emulated, params) as session):
+    with (
+        drive_rig(virtual) as emulated,
+        recording(virtual.record, "drive", dict(virtual.sets), emulated),
+        connect_drive(emulated, params) as session,
+    ):
         yield session
 
 
 @contextlib.contextmanager
-def open_logger(port: str | None, rig: str | None, rig_sets: list[str], reply_timeout_s: float = 2.0,
-                record: Path | None = None) -> Iterator[LoggerSession]:
+def open_logger(
+    port: str | None, rig: str | None, rig_sets: list[str], reply_timeout_s: float = 2.0, record: Path | None = None
+) -> Iterator[LoggerSession]:
     """A LoggerSession on --port PATH or --rig virtual (--rig-set: LoggerRigOptions; --record FILE: its link
     recorded); the rig is freed afterwards."""
     virtual = rig_choice(rig, rig_sets, {"--port": port}, record)
@@ -278,8 +288,10 @@ def open_logger(port: str | None, rig: str | None, rig_sets: list[str], reply_ti
         return
     with logger_rig(virtual) as emulated:
         try:
-            with (recording(virtual.record, "logger", dict(virtual.sets), emulated),
-                  connect_logger(emulated, reply_timeout_s) as session):
+            with (
+                recording(virtual.record, "logger", dict(virtual.sets), emulated),
+                connect_logger(emulated, reply_timeout_s) as session,
+            ):
                 yield session
         finally:
             emulated.remove_image()

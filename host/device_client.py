@@ -67,8 +67,7 @@ class DeviceClient:
         try:
             return self.codec.build_request(seq, command, *args)
         except ProtocolError as exc:
-            raise self.error_class(f"cannot send '{' '.join([command, *map(str, args)])}': {exc}",
-                                   error=exc.error) from None
+            raise self.error_class(f"cannot send '{' '.join([command, *map(str, args)])}': {exc}", error=exc.error) from None
 
     def _send(self, command: str, *args) -> int:
         seq = self._next_seq()
@@ -88,14 +87,15 @@ class DeviceClient:
             if message is None:
                 if command in self.repeatable and attempt < RETRIES:
                     continue
-                raise TransportError(f"no answer from the {self.board} on {self.line.port} to '{command}' "
-                                     f"within {timeout_s:g} s")
+                raise TransportError(f"no answer from the {self.board} on {self.line.port} to '{command}' within {timeout_s:g} s")
             if message.ok:
                 return message
             if message.error in TRANSPORT_ERRORS and attempt < RETRIES:
                 continue
-            raise self.error_class(f"the {self.board} refused '{' '.join([command, *map(str, args)])}': "
-                                   f"{message.error} {message.message}".rstrip(), error=message.error)
+            raise self.error_class(
+                f"the {self.board} refused '{' '.join([command, *map(str, args)])}': {message.error} {message.message}".rstrip(),
+                error=message.error,
+            )
         raise AssertionError("unreachable")
 
     def pipeline(self, requests, timeout_s: float | None = None) -> list[Reply]:
@@ -130,8 +130,10 @@ class DeviceClient:
         seq, size = unanswered.popleft()
         reply = self._await_reply(seq, timeout_s)
         if reply is None:
-            raise TransportError(f"no answer from the {self.board} on {self.line.port} to request {seq:02X} "
-                                 f"within {timeout_s:g} s ({len(replies)} of a pipeline answered)")
+            raise TransportError(
+                f"no answer from the {self.board} on {self.line.port} to request {seq:02X} "
+                f"within {timeout_s:g} s ({len(replies)} of a pipeline answered)"
+            )
         replies.append(reply)
         return size
 
@@ -179,8 +181,9 @@ class DeviceClient:
         """The value as the board would store it; the board's error class (unknown name, bad value) otherwise."""
         param = self.codec.params.get(name)
         if param is None:
-            raise self.error_class(f"unknown {self.board} parameter '{name}' (known: {', '.join(self.codec.params)})",
-                                   error="UNKNOWN_PARAM")
+            raise self.error_class(
+                f"unknown {self.board} parameter '{name}' (known: {', '.join(self.codec.params)})", error="UNKNOWN_PARAM"
+            )
         try:
             return param.check(value)
         except ProtocolError as exc:
@@ -213,8 +216,11 @@ class DeviceClient:
                     self.request("set", name, self._checked(name, float(before[name])))
                 except (ProtocolError, TransportError):
                     failed_back.append(name)
-            undo = (f"; putting back {', '.join(failed_back)} failed too: check `landfish {self.board} params`"
-                    if failed_back else "; nothing was changed")
+            undo = (
+                f"; putting back {', '.join(failed_back)} failed too: check `landfish {self.board} params`"
+                if failed_back
+                else "; nothing was changed"
+            )
             raise self.error_class(f"{exc}{undo}", error=getattr(exc, "error", None)) from None
         return result
 

@@ -47,9 +47,14 @@ def motor_limit_of(status: dict, amp_deg: float, freq_hz: float) -> dict:
     needed_rad_s (a omega of the command at the tail), top_rad_s (the tail's top speed from the calibration).
     """
     reach = float(status["amp_run_deg"])
-    return {"limited": reach < amp_deg - MOTOR_LIMIT_TOLERANCE_DEG, "commanded_amp_deg": float(amp_deg),
-            "reach_amp_deg": reach, "freq_hz": float(freq_hz),
-            "needed_rad_s": math.radians(amp_deg) * 2.0 * math.pi * freq_hz, "top_rad_s": float(status["top_rad_s"])}
+    return {
+        "limited": reach < amp_deg - MOTOR_LIMIT_TOLERANCE_DEG,
+        "commanded_amp_deg": float(amp_deg),
+        "reach_amp_deg": reach,
+        "freq_hz": float(freq_hz),
+        "needed_rad_s": math.radians(amp_deg) * 2.0 * math.pi * freq_hz,
+        "top_rad_s": float(status["top_rad_s"]),
+    }
 
 
 def gait_summary(samples: list[Telemetry], freq_hz: float, start_ms: int, end_ms: int) -> dict:
@@ -62,9 +67,15 @@ def gait_summary(samples: list[Telemetry], freq_hz: float, start_ms: int, end_ms
     far from a sine it is: flattened troughs show here). NaN values with fewer than 16 samples.
     """
     steady = [s for s in samples if start_ms <= s.t_ms <= end_ms]
-    result = {"samples": len(steady), "realized_amp_deg": math.nan, "ref_amp_deg": math.nan,
-              "phase_lag_deg": math.nan, "offset_deg": math.nan, "tracking_rms_deg": math.nan,
-              "shape_rms_deg": math.nan}
+    result = {
+        "samples": len(steady),
+        "realized_amp_deg": math.nan,
+        "ref_amp_deg": math.nan,
+        "phase_lag_deg": math.nan,
+        "offset_deg": math.nan,
+        "tracking_rms_deg": math.nan,
+        "shape_rms_deg": math.nan,
+    }
     if len(steady) < 16:
         return result
     t = [s.t_ms / 1000.0 for s in steady]
@@ -72,10 +83,14 @@ def gait_summary(samples: list[Telemetry], freq_hz: float, start_ms: int, end_ms
     ref = fit_phi(t, [math.radians(s.phi_ref_deg) for s in steady], freq_hz, fit_frequency=False)
     lag = math.degrees((ref.phase_rad - phi.phase_rad + math.pi) % (2.0 * math.pi) - math.pi)
     errors = [s.phi_deg - s.phi_ref_deg for s in steady]
-    result.update(realized_amp_deg=math.degrees(phi.amplitude_rad), ref_amp_deg=math.degrees(ref.amplitude_rad),
-                  phase_lag_deg=lag, offset_deg=math.degrees(phi.offset_rad),
-                  tracking_rms_deg=math.sqrt(sum(e * e for e in errors) / len(errors)),
-                  shape_rms_deg=math.degrees(phi.rms_residual_rad))
+    result.update(
+        realized_amp_deg=math.degrees(phi.amplitude_rad),
+        ref_amp_deg=math.degrees(ref.amplitude_rad),
+        phase_lag_deg=lag,
+        offset_deg=math.degrees(phi.offset_rad),
+        tracking_rms_deg=math.sqrt(sum(e * e for e in errors) / len(errors)),
+        shape_rms_deg=math.degrees(phi.rms_residual_rad),
+    )
     return result
 
 
@@ -135,16 +150,24 @@ class DriveClient(DeviceClient):
         self.request("calibrate")
         return self.wait_state({"READY"}, timeout_s)
 
-    def run(self, duration_s: float, telemetry_hz: int = 100, timeout_s: float | None = None,
-            progress: Callable[[float], None] | None = None) -> RunRecord:
+    def run(
+        self,
+        duration_s: float,
+        telemetry_hz: int = 100,
+        timeout_s: float | None = None,
+        progress: Callable[[float], None] | None = None,
+    ) -> RunRecord:
         """Run the gait for duration_s of the drive's own clock with telemetry, stop, wait for READY.
 
         The motor limit is read before `run` (the record's motor_limit). progress(fraction) is called as the drive's
         clock advances through the run. A duration that is not a positive number of seconds is refused before anything
         is sent (ParameterError).
         """
-        if isinstance(duration_s, bool) or not isinstance(duration_s, (int, float)) or not (
-                math.isfinite(duration_s) and duration_s > 0):
+        if (
+            isinstance(duration_s, bool)
+            or not isinstance(duration_s, (int, float))
+            or not (math.isfinite(duration_s) and duration_s > 0)
+        ):
             raise ParameterError(f"the run's duration must be a positive number of seconds, not {duration_s!r}")
         limit = self.motor_limit()
         self.request("telemetry", telemetry_hz)

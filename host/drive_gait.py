@@ -22,8 +22,16 @@ SETTLE_S = 3.0  # after the ramp-in, before the steady window (the amplitude loo
 RUN_SETTLE_S = 1.0  # `landfish drive run`: its tracking figures start this long after the ramp-in
 
 
-def run_gait(client: DriveClient, duration_s: float, freq_hz: float | None = None, amp_deg: float | None = None,
-             beta_rad: float | None = None, telemetry_hz: int = 100, rig=None, settle_s: float = SETTLE_S) -> dict:
+def run_gait(
+    client: DriveClient,
+    duration_s: float,
+    freq_hz: float | None = None,
+    amp_deg: float | None = None,
+    beta_rad: float | None = None,
+    telemetry_hz: int = 100,
+    rig=None,
+    settle_s: float = SETTLE_S,
+) -> dict:
     """Set the gait (None keeps the drive's value), run it for duration_s of the drive's clock, and measure it.
 
     The drive must be READY (calibrated). Returns motor_limit (DriveClient.motor_limit, read before the run), the
@@ -37,15 +45,20 @@ def run_gait(client: DriveClient, duration_s: float, freq_hz: float | None = Non
     limit = record.motor_limit
     ramp_s = float(client.get("ramp_s")["ramp_s"])
     window_ms = (record.start_ms + int(1000 * (ramp_s + settle_s)), record.end_ms)
-    result = {"motor_limit": limit, "record": record, "window_ms": window_ms,
-              "gait": gait_summary(record.telemetry, limit["freq_hz"], *window_ms)}
+    result = {
+        "motor_limit": limit,
+        "record": record,
+        "window_ms": window_ms,
+        "gait": gait_summary(record.telemetry, limit["freq_hz"], *window_ms),
+    }
     if rig is not None:
         result["truth"] = true_gait(rig, record, limit["freq_hz"], window_ms)
     return result
 
 
-def measure_run(client: DriveClient, record: RunRecord, freq_hz: float, rig: DriveRig | None = None,
-                settle_s: float = RUN_SETTLE_S) -> dict:
+def measure_run(
+    client: DriveClient, record: RunRecord, freq_hz: float, rig: DriveRig | None = None, settle_s: float = RUN_SETTLE_S
+) -> dict:
     """What `landfish drive run` reports of a finished run: the samples, the tracking error (phi - phi_ref, deg) over
     the steady part (from ramp_s + settle_s after the start to the end), gait_summary there, the drive's status
     after the run and, with a virtual rig, the true tracking error. digest: the telemetry and (virtual) the plant's
@@ -56,10 +69,17 @@ def measure_run(client: DriveClient, record: RunRecord, freq_hz: float, rig: Dri
     steady = [s for s in samples if start_ms <= s.t_ms <= end_ms]
     errors = [s.phi_deg - s.phi_ref_deg for s in steady]
     gait = gait_summary(samples, freq_hz, start_ms, end_ms)
-    result = {"samples": len(samples), "steady_samples": len(steady), "tracking_rms_deg": _rms(errors),
-              "tracking_max_deg": max((abs(e) for e in errors), default=math.nan), "motor_limit": record.motor_limit,
-              "realized_amp_deg": gait["realized_amp_deg"], "phase_lag_deg": gait["phase_lag_deg"], "gait": gait,
-              "status": client.status()}
+    result = {
+        "samples": len(samples),
+        "steady_samples": len(steady),
+        "tracking_rms_deg": _rms(errors),
+        "tracking_max_deg": max((abs(e) for e in errors), default=math.nan),
+        "motor_limit": record.motor_limit,
+        "realized_amp_deg": gait["realized_amp_deg"],
+        "phase_lag_deg": gait["phase_lag_deg"],
+        "gait": gait,
+        "status": client.status(),
+    }
     arrays = {f"telemetry_{f.name}": np.array([getattr(s, f.name) for s in samples]) for f in dataclasses.fields(Telemetry)}
     if rig is not None:
         result["truth_tracking_rms_deg"] = _rms(rig.true_tracking_errors_deg([(s.t_ms, s.phi_ref_deg) for s in steady]))
@@ -91,22 +111,25 @@ def true_gait(rig, record, freq_hz: float, window_ms: tuple[int, int]) -> dict:
     sel = (t_s >= lo) & (t_s <= hi)
     phi = fit_phi(t_s[sel], np.radians(phi_deg[sel] - rig.true_center_deg), freq_hz, fit_frequency=False)
     refs = [s for s in record.telemetry if window_ms[0] <= s.t_ms <= window_ms[1]]
-    ref = fit_phi([s.t_ms / 1000.0 for s in refs], [math.radians(s.phi_ref_deg) for s in refs], freq_hz,
-                  fit_frequency=False)
+    ref = fit_phi([s.t_ms / 1000.0 for s in refs], [math.radians(s.phi_ref_deg) for s in refs], freq_hz, fit_frequency=False)
     errors = rig.true_tracking_errors_deg([(s.t_ms, s.phi_ref_deg) for s in refs])
     reach = math.radians(record.motor_limit["reach_amp_deg"]) if record.motor_limit else phi.amplitude_rad
-    shape = np.radians(phi_deg[sel] - rig.true_center_deg) - reach * np.sin(2 * math.pi * freq_hz * t_s[sel]
-                                                                            + phi.phase_rad)
-    return {"shape_tracking_rms_deg": math.degrees(float(np.sqrt(np.mean(shape ** 2)))),
-            "stop_clearance_deg": clearance, "realized_amp_deg": math.degrees(phi.amplitude_rad),
-            "phase_lag_deg": math.degrees((ref.phase_rad - phi.phase_rad + math.pi) % (2 * math.pi) - math.pi),
-            "offset_deg": math.degrees(phi.offset_rad), "shape_rms_deg": math.degrees(phi.rms_residual_rad),
-            "trough_flattening": phi.trough_flattening,
-            "tracking_rms_deg": float(np.sqrt(np.mean(np.square(errors)))) if errors else math.nan}
+    shape = np.radians(phi_deg[sel] - rig.true_center_deg) - reach * np.sin(2 * math.pi * freq_hz * t_s[sel] + phi.phase_rad)
+    return {
+        "shape_tracking_rms_deg": math.degrees(float(np.sqrt(np.mean(shape**2)))),
+        "stop_clearance_deg": clearance,
+        "realized_amp_deg": math.degrees(phi.amplitude_rad),
+        "phase_lag_deg": math.degrees((ref.phase_rad - phi.phase_rad + math.pi) % (2 * math.pi) - math.pi),
+        "offset_deg": math.degrees(phi.offset_rad),
+        "shape_rms_deg": math.degrees(phi.rms_residual_rad),
+        "trough_flattening": phi.trough_flattening,
+        "tracking_rms_deg": float(np.sqrt(np.mean(np.square(errors)))) if errors else math.nan,
+    }
 
 
-def run_gait_virtual(rig, freq_hz: float, amp_deg: float, duration_s: float, settle_s: float = SETTLE_S,
-                     telemetry_hz: int = 100) -> dict:
+def run_gait_virtual(
+    rig, freq_hz: float, amp_deg: float, duration_s: float, settle_s: float = SETTLE_S, telemetry_hz: int = 100
+) -> dict:
     """Calibrate an emulated drive (hil_sim.rig.drive_rig.DriveRig) in this process and run_gait it, on the rig's own
     clock (host.transport.RigLine): every time is emulated time, so the figures are the same on any machine.
 

@@ -31,13 +31,13 @@ from host.transport import SerialLine, TransportError
 
 CODEC = protocol.LOGGER
 CHUNK_MAX = CODEC.spec.chunk_max
-CHUNK_MIN = 256           # the smallest chunk after repeated errors
+CHUNK_MIN = 256  # the smallest chunk after repeated errors
 # Requests in flight: one being sent, one the logger reads from its card meanwhile, one waiting in its 128-byte
 # receive ring (a request line is at most 46 bytes; more could overflow the ring while the logger is busy).
 WINDOW = 3
-GROW_AFTER = 8            # clean chunks in a row before the chunk size doubles again
-MAX_SILENCES = 3          # reply timeouts in a row before a download gives up (the link is broken)
-RESET_WAIT_S = 3.0        # a real Mega's reset when its port opens: the bootloader, then the firmware's boot message
+GROW_AFTER = 8  # clean chunks in a row before the chunk size doubles again
+MAX_SILENCES = 3  # reply timeouts in a row before a download gives up (the link is broken)
+RESET_WAIT_S = 3.0  # a real Mega's reset when its port opens: the bootloader, then the firmware's boot message
 LINK_BYTES_S = CODEC.spec.baud / 10  # 8N1
 # Commands that may run twice when a reply is lost: they change nothing, or set what they set again.
 # The wheel decoders, in the order of the log header's wheel_decoder number (the status reply's `wheels` names them),
@@ -66,8 +66,9 @@ class UnsafeNameError(DownloadError):
 def safe_log_name(name: str) -> str:
     """The name if it is a plain 8.3 file name (LOG00001.BIN); UnsafeNameError for anything that could be a path."""
     if not isinstance(name, str) or not _NAME_83.fullmatch(name) or name.split(".")[0].upper() in _RESERVED:
-        raise UnsafeNameError(f"refusing the device's file name {name!r}: not a plain 8.3 name "
-                              "(a log is called like LOG00001.BIN)", error="BAD_ARG")
+        raise UnsafeNameError(
+            f"refusing the device's file name {name!r}: not a plain 8.3 name (a log is called like LOG00001.BIN)", error="BAD_ARG"
+        )
     return name
 
 
@@ -132,11 +133,11 @@ class DownloadResult:
 
     def line(self) -> str:
         """One line saying what was verified."""
-        how = (f"CRC-32 {self.crc32:08x} verified end to end" if self.verified else
-               f"NOT verified: {self.note or self.checksum}")
+        how = f"CRC-32 {self.crc32:08x} verified end to end" if self.verified else f"NOT verified: {self.note or self.checksum}"
         extra = f", resumed at byte {self.resumed_from}" if self.resumed_from else ""
-        return (f"{self.name}: {self.size} bytes to {self.path}, {how} ({self.chunks} chunks, "
-                f"{self.retransmissions} re-sent{extra})")
+        return (
+            f"{self.name}: {self.size} bytes to {self.path}, {how} ({self.chunks} chunks, {self.retransmissions} re-sent{extra})"
+        )
 
 
 @dataclasses.dataclass
@@ -269,9 +270,16 @@ class LoggerClient(DeviceClient):
             self.poll(0.05)
 
     # ---- downloads
-    def download(self, name: str, folder: str | Path, resume: bool = False,
-                 progress: Callable[[int, int], None] | None = None, entry: LogEntry | None = None,
-                 chunk_bytes: int = CHUNK_MAX, window: int = WINDOW) -> DownloadResult:
+    def download(
+        self,
+        name: str,
+        folder: str | Path,
+        resume: bool = False,
+        progress: Callable[[int, int], None] | None = None,
+        entry: LogEntry | None = None,
+        chunk_bytes: int = CHUNK_MAX,
+        window: int = WINDOW,
+    ) -> DownloadResult:
         """Fetch one log into folder/name, verified; see the module docstring.
 
         resume: continue from folder/name.part (what an earlier, broken download verified). progress(done, total)
@@ -296,14 +304,12 @@ class LoggerClient(DeviceClient):
             result.note = (result.note + "; " if result.note else "") + "the kept .part did not match: fetched again"
         result.seconds = self.line.now() - began
         if entry.complete and not result.verified:
-            raise DownloadError(f"{name}: downloaded, but {result.note or 'it does not match its CRC-32'}; "
-                                f"kept as {part}")
+            raise DownloadError(f"{name}: downloaded, but {result.note or 'it does not match its CRC-32'}; kept as {part}")
         os.replace(part, final)
         result.path = final
         return result
 
-    def _download_from(self, entry: LogEntry, part: Path, start: int, progress, chunk_bytes: int,
-                       window: int) -> DownloadResult:
+    def _download_from(self, entry: LogEntry, part: Path, start: int, progress, chunk_bytes: int, window: int) -> DownloadResult:
         """Fetch entry from byte start on into part (truncated to start), then check the whole file."""
         fetch = _Fetch(entry.name, entry.size, start, chunk_bytes)
         with open(part, "r+b" if start and part.exists() else "wb") as out:
@@ -320,9 +326,11 @@ class LoggerClient(DeviceClient):
                 if outcome == "silence":
                     silences += 1
                     if silences >= MAX_SILENCES:
-                        raise DownloadError(f"{entry.name}: the link broke after {written} of {entry.size} bytes "
-                                            f"(no answer for {MAX_SILENCES * self.reply_timeout_s:g} s); "
-                                            f"the verified part is in {part}: run again with --resume")
+                        raise DownloadError(
+                            f"{entry.name}: the link broke after {written} of {entry.size} bytes "
+                            f"(no answer for {MAX_SILENCES * self.reply_timeout_s:g} s); "
+                            f"the verified part is in {part}: run again with --resume"
+                        )
                     continue
                 silences = 0
                 while written in fetch.received:
@@ -333,8 +341,22 @@ class LoggerClient(DeviceClient):
                     if progress:
                         progress(written, entry.size)
         note, checksum, verified = self._verify(part, entry)
-        return DownloadResult(entry.name, part, entry.size, verified, checksum, entry.crc32, start, fetch.chunks,
-                              fetch.retransmissions, fetch.bad_chunks, fetch.lost_replies, 0.0, note, fetch.timeouts)
+        return DownloadResult(
+            entry.name,
+            part,
+            entry.size,
+            verified,
+            checksum,
+            entry.crc32,
+            start,
+            fetch.chunks,
+            fetch.retransmissions,
+            fetch.bad_chunks,
+            fetch.lost_replies,
+            0.0,
+            note,
+            fetch.timeouts,
+        )
 
     def _read_chunk(self, fetch: _Fetch) -> str:
         """Take in one reply and its bytes: 'ok', 'bad', 'other' or 'silence' (every request in flight is lost)."""
@@ -358,8 +380,10 @@ class LoggerClient(DeviceClient):
             if message.error in TRANSPORT_ERRORS:
                 fetch.again(rng, bad=True)
                 return "bad"
-            raise DownloadError(f"the logger refused to read {fetch.name} at {rng[0]}: {message.error} "
-                                f"{message.message}".rstrip(), error=message.error)
+            raise DownloadError(
+                f"the logger refused to read {fetch.name} at {rng[0]}: {message.error} {message.message}".rstrip(),
+                error=message.error,
+            )
         f = message.fields
         got = (int(f["offset"]), int(f["length"]))
         if not 0 < got[1] <= CHUNK_MAX:
@@ -405,13 +429,18 @@ class LoggerClient(DeviceClient):
         except LogFormatError as exc:
             return f"not a readable log: {exc}", "unreadable", False
         if report.checksum != "ok":
-            return {"no_trailer": "no trailer (the log was not closed: a power cut?); "
-                                  f"blocks 0..{report.verified_through_seq} verified by their CRC-32 chain",
+            return (
+                {
+                    "no_trailer": "no trailer (the log was not closed: a power cut?); "
+                    f"blocks 0..{report.verified_through_seq} verified by their CRC-32 chain",
                     "incomplete": f"blocks missing after block {report.verified_through_seq}",
-                    "mismatch": f"the CRC-32 chain breaks after block {report.verified_through_seq}"}[report.checksum], \
-                report.checksum, False
+                    "mismatch": f"the CRC-32 chain breaks after block {report.verified_through_seq}",
+                }[report.checksum],
+                report.checksum,
+                False,
+            )
         trailer_end = BLOCK_SIZE * (report.verified_through_seq + 1)
-        whole = zlib.crc32(data[:trailer_end - BLOCK_SIZE])
+        whole = zlib.crc32(data[: trailer_end - BLOCK_SIZE])
         if report.file_crc32 != whole:
             return "the blocks before the trailer do not give its CRC-32", "mismatch", False
         if entry.crc32 is not None and entry.crc32 != whole:

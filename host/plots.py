@@ -46,10 +46,24 @@ def draw_trajectory(ax, t_s, x_m, y_m, theta_rad, phi_rad, l1_m, l2_m, every_s=1
         idx = np.array([], dtype=int)
     nose, tail_end = r1 + l1_m * e_head, r2 - l2_m * e_tail
     for n, i in enumerate(idx):
-        ax.plot([nose[0, i], joint[0, i]], [nose[1, i], joint[1, i]], color=HEAD_COLOUR, lw=2.5, alpha=0.85,
-                solid_capstyle="round", label=f"{label_prefix}head body" if n == 0 else None)
-        ax.plot([joint[0, i], tail_end[0, i]], [joint[1, i], tail_end[1, i]], color=TAIL_COLOUR, lw=2.5, alpha=0.85,
-                solid_capstyle="round", label=f"{label_prefix}tail body" if n == 0 else None)
+        ax.plot(
+            [nose[0, i], joint[0, i]],
+            [nose[1, i], joint[1, i]],
+            color=HEAD_COLOUR,
+            lw=2.5,
+            alpha=0.85,
+            solid_capstyle="round",
+            label=f"{label_prefix}head body" if n == 0 else None,
+        )
+        ax.plot(
+            [joint[0, i], tail_end[0, i]],
+            [joint[1, i], tail_end[1, i]],
+            color=TAIL_COLOUR,
+            lw=2.5,
+            alpha=0.85,
+            solid_capstyle="round",
+            label=f"{label_prefix}tail body" if n == 0 else None,
+        )
         ax.plot(joint[0, i], joint[1, i], "k.", ms=4)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
@@ -70,8 +84,7 @@ def draw_phi(ax, t_s, phi_rad, label="phi commanded", measured_t_s=None, measure
     return ax
 
 
-def draw_heatmap(ax, freqs_hz, amps_deg, v_ss_m_s, steady, title="", vmin=None, vmax=None, notes=None,
-                 colorbar=True):
+def draw_heatmap(ax, freqs_hz, amps_deg, v_ss_m_s, steady, title="", vmin=None, vmax=None, notes=None, colorbar=True):
     """Steady-state velocity per (amplitude, frequency) cell; non-steady cells hatched and marked '*', NaN 'no data'.
 
     vmin, vmax fix the colour scale (to share it between panels); notes, shaped like v_ss_m_s, adds a
@@ -99,8 +112,16 @@ def draw_heatmap(ax, freqs_hz, amps_deg, v_ss_m_s, steady, title="", vmin=None, 
                 any_unsteady = True
                 text = f"{float(v[j, i]):.3f} *"
                 ax.add_patch(plt.Rectangle((xe[i], ye[j]), 1, 1, fill=False, hatch="//", ec="0.85", lw=0))
-            ax.text(i, j, f"{text}\n{note}" if note else text, ha="center", va="center", fontsize="small",
-                    color="k", bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.6, "lw": 0})
+            ax.text(
+                i,
+                j,
+                f"{text}\n{note}" if note else text,
+                ha="center",
+                va="center",
+                fontsize="small",
+                color="k",
+                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "alpha": 0.6, "lw": 0},
+            )
     ax.set_xticks(np.arange(len(freqs_hz)), [f"{f:g}" for f in freqs_hz])
     ax.set_yticks(np.arange(len(amps_deg)), [f"{a:g}" for a in amps_deg])
     ax.set_xlim(xe[0], xe[-1])
@@ -120,8 +141,9 @@ def _save(fig, path) -> Path:
     return path
 
 
-def trajectory_figure(path, t_s, x_m, y_m, theta_rad, phi_rad, l1_m, l2_m, title="", every_s=1.0,
-                      detail_s=None, detail_every_s=None) -> Path:
+def trajectory_figure(
+    path, t_s, x_m, y_m, theta_rad, phi_rad, l1_m, l2_m, title="", every_s=1.0, detail_s=None, detail_every_s=None
+) -> Path:
     """Overhead path (y stretched), a to-scale detail with the bodies drawn, and phi(t); saved as PNG.
 
     detail_s = (start, end) picks the detail's time span (default: the first fifth of the run);
@@ -139,8 +161,9 @@ def trajectory_figure(path, t_s, x_m, y_m, theta_rad, phi_rad, l1_m, l2_m, title
     bodies = f", bodies every {every_s:g} s" if every_s > 0 else ""
     ax_all.set_title(f"whole run{bodies} (y stretched)", fontsize="medium")
     draw_trajectory(ax_detail, t_s[span], *(a[span] for a in arrays), l1_m, l2_m, every_s=detail_every_s)
-    ax_detail.set_title(f"{detail_s[0]:.4g} to {detail_s[1]:.4g} s to scale, bodies every {detail_every_s:.3g} s",
-                        fontsize="medium")
+    ax_detail.set_title(
+        f"{detail_s[0]:.4g} to {detail_s[1]:.4g} s to scale, bodies every {detail_every_s:.3g} s", fontsize="medium"
+    )
     draw_phi(ax_phi, t_s[span], arrays[3][span])
     if title:
         fig.suptitle(title)
@@ -156,8 +179,19 @@ def heatmap_figure(path, freqs_hz, amps_deg, v_ss_m_s, steady, title="") -> Path
     return _save(fig, path)
 
 
-def study_heatmaps_figure(path, freqs_hz, amps_deg, model_v_m_s, model_steady, trial_v_m_s, trial_steady,
-                          trial_notes=None, model_title="a) model", trial_title="b) trials", title="") -> Path:
+def study_heatmaps_figure(
+    path,
+    freqs_hz,
+    amps_deg,
+    model_v_m_s,
+    model_steady,
+    trial_v_m_s,
+    trial_steady,
+    trial_notes=None,
+    model_title="a) model",
+    trial_title="b) trials",
+    title="",
+) -> Path:
     """The paper's Fig. 7: the model's and the trials' steady-state velocity grids side by side on one
     colour scale, saved as PNG. Grids are shaped (n_amps, n_freqs); trial_notes labels trial cells."""
     values = np.concatenate([np.ravel(np.asarray(model_v_m_s, float)), np.ravel(np.asarray(trial_v_m_s, float))])
@@ -167,10 +201,19 @@ def study_heatmaps_figure(path, freqs_hz, amps_deg, model_v_m_s, model_steady, t
         vmin, vmax = vmin - 0.5 * abs(vmin or 1.0), vmax + 0.5 * abs(vmax or 1.0)
     width = 2 * (1.4 * len(freqs_hz) + 1.5) + 1.5
     fig, (ax_model, ax_trials) = plt.subplots(1, 2, figsize=(width, 1.0 * len(amps_deg) + 2.5), layout="constrained")
-    draw_heatmap(ax_model, freqs_hz, amps_deg, model_v_m_s, model_steady, title=model_title, vmin=vmin, vmax=vmax,
-                 colorbar=False)
-    draw_heatmap(ax_trials, freqs_hz, amps_deg, trial_v_m_s, trial_steady, title=trial_title, vmin=vmin, vmax=vmax,
-                 notes=trial_notes, colorbar=False)
+    draw_heatmap(ax_model, freqs_hz, amps_deg, model_v_m_s, model_steady, title=model_title, vmin=vmin, vmax=vmax, colorbar=False)
+    draw_heatmap(
+        ax_trials,
+        freqs_hz,
+        amps_deg,
+        trial_v_m_s,
+        trial_steady,
+        title=trial_title,
+        vmin=vmin,
+        vmax=vmax,
+        notes=trial_notes,
+        colorbar=False,
+    )
     fig.colorbar(ax_model.collections[0], ax=[ax_model, ax_trials], label="steady-state velocity (m/s)")
     if title:
         fig.suptitle(title)
@@ -205,8 +248,20 @@ def trial_figures(out_dir, analysis, params, title="") -> list[Path]:
     out_dir = Path(out_dir)
     odo, det = analysis.odometry, analysis.detrended
     model = analysis.models.get("commanded") or analysis.models.get("measured_phi")
-    paths = [trajectory_figure(out_dir / "trajectory.png", odo.t_s, odo.x_m, odo.y_m, odo.theta_rad, odo.phi_rad,
-                               params.l1, params.l2, title=title or "trial, from odometry", every_s=0)]
+    paths = [
+        trajectory_figure(
+            out_dir / "trajectory.png",
+            odo.t_s,
+            odo.x_m,
+            odo.y_m,
+            odo.theta_rad,
+            odo.phi_rad,
+            params.l1,
+            params.l2,
+            title=title or "trial, from odometry",
+            every_s=0,
+        )
+    ]
 
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.plot(odo.x_m, odo.y_m, color=HEAD_COLOUR, label="head, measured")
@@ -233,8 +288,10 @@ def trial_figures(out_dir, analysis, params, title="") -> list[Path]:
     w = analysis.window_s
     ax.set_xlabel("distance along the fitted line (m)")
     ax.set_ylabel("lateral offset (mm)")
-    ax.set_title(f"windowed {w[0]:g} to {w[1]:g} s and detrended: v_ss = {analysis.steady.v_ss_m_s:.3f} m/s"
-                 + ("" if analysis.steady.steady else " (not steady)"))
+    ax.set_title(
+        f"windowed {w[0]:g} to {w[1]:g} s and detrended: v_ss = {analysis.steady.v_ss_m_s:.3f} m/s"
+        + ("" if analysis.steady.steady else " (not steady)")
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
     paths.append(_save(fig, out_dir / "paths_detrended.png"))
@@ -249,8 +306,10 @@ def trial_figures(out_dir, analysis, params, title="") -> list[Path]:
     fit = analysis.phi
     ax.set_xlabel("t (s)")
     ax.set_ylabel("phi (deg)")
-    ax.set_title(f"realized: amplitude {np.degrees(fit.amplitude_rad):.1f} deg, offset {np.degrees(fit.offset_rad):+.1f} deg,"
-                 f" trough flattening {fit.trough_flattening:+.2f}")
+    ax.set_title(
+        f"realized: amplitude {np.degrees(fit.amplitude_rad):.1f} deg, offset {np.degrees(fit.offset_rad):+.1f} deg,"
+        f" trough flattening {fit.trough_flattening:+.2f}"
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
     paths.append(_save(fig, out_dir / "phi.png"))

@@ -86,8 +86,7 @@ class Param:
             raise ProtocolError(f"{self.name}: {value!r} is not a finite float32", error="BAD_ARG")
         stored = _f32(float(value))
         if not _f32(self.min) <= stored <= _f32(self.max):
-            raise ProtocolError(f"{self.name} = {value} is outside {self.min:g}..{self.max:g} {self.unit}",
-                                error="OUT_OF_RANGE")
+            raise ProtocolError(f"{self.name} = {value} is outside {self.min:g}..{self.max:g} {self.unit}", error="OUT_OF_RANGE")
         return int(value) if self.type == "int" else stored
 
 
@@ -169,7 +168,7 @@ class Spec:
     params: dict[str, Param]
     messages: dict[str, Message]
     path: Path
-    word_max: int = 0   # longest WORD argument (0: the protocol has none)
+    word_max: int = 0  # longest WORD argument (0: the protocol has none)
     chunk_max: int = 0  # largest binary `read` (0: the protocol has none)
     rx_window: int = 0  # bytes of requests a sender may have unanswered (0: one request at a time)
 
@@ -230,7 +229,7 @@ def load_spec(path: Path | str = SPEC_PATH) -> Spec:
             raise SpecError(f"spec: parameter {name} default {default} is outside {lo}..{hi}")
         if p["type"] == "int" and not all(v.is_integer() for v in (lo, hi, default)):
             raise SpecError(f"spec: int parameter {name} has a non-integer min, max or default")
-        if p["type"] == "int" and not -2**24 <= lo <= hi <= 2**24:
+        if p["type"] == "int" and not -(2**24) <= lo <= hi <= 2**24:
             # the firmware reads an int VALUE with its float parser: exact only within float32's 24-bit integers
             raise SpecError(f"spec: int parameter {name} has a range beyond +-2^24")
         params[name] = Param(name, i, p["type"], p["unit"], lo, hi, default, p["description"], bool(p.get("live", False)))
@@ -257,8 +256,18 @@ def load_spec(path: Path | str = SPEC_PATH) -> Spec:
         labels = tuple(c.get("labels", ()))
         if labels and (len(labels) != len(args) or not all(re.fullmatch(r"[A-Z][A-Z_]*", w) for w in labels)):
             raise SpecError(f"spec: command {name}: labels are one UPPER_SNAKE word per argument")
-        commands[name] = Command(name, i, args, optional, param, frozenset(state_list), c["reply"],
-                                 tuple(c.get("errors", ())), c["description"], labels)
+        commands[name] = Command(
+            name,
+            i,
+            args,
+            optional,
+            param,
+            frozenset(state_list),
+            c["reply"],
+            tuple(c.get("errors", ())),
+            c["description"],
+            labels,
+        )
 
     messages: dict[str, Message] = {}
     for m in raw["message"]:
@@ -266,8 +275,9 @@ def load_spec(path: Path | str = SPEC_PATH) -> Spec:
         for f in m["fields"]:
             if f["type"] not in FIELD_TYPES or not _LOWER.fullmatch(f["name"]):
                 raise SpecError(f"spec: message {m['name']} field {f['name']!r}: bad name or type {f['type']!r}")
-            fields.append(Field(f["name"], f["type"], f.get("description", ""), int(f.get("decimals", 0)),
-                                f.get("scale"), f.get("as")))
+            fields.append(
+                Field(f["name"], f["type"], f.get("description", ""), int(f.get("decimals", 0)), f.get("scale"), f.get("as"))
+            )
         if m["style"] not in ("reply", "async") or m["name"] in messages:
             raise SpecError(f"spec: message {m['name']}: style must be reply or async, names unique")
         if m["style"] == "reply" and m["name"] not in commands:
@@ -277,10 +287,25 @@ def load_spec(path: Path | str = SPEC_PATH) -> Spec:
     rx_window = int(proto.get("rx_window", 0))
     if rx_window and rx_window < int(proto["line_max"]) + 1:
         raise SpecError(f"spec: rx_window {rx_window} does not hold one whole request (line_max + its newline)")
-    return Spec(proto["name"], proto["board"], int(proto["version"]), int(proto["baud"]), int(proto["line_max"]),
-                int(proto["reply_max"]), int(proto["float_decimals"]), commands, errors, faults, states, params,
-                messages, path, int(proto.get("word_max", 0)), int(proto.get("chunk_max", 0)),
-                rx_window)
+    return Spec(
+        proto["name"],
+        proto["board"],
+        int(proto["version"]),
+        int(proto["baud"]),
+        int(proto["line_max"]),
+        int(proto["reply_max"]),
+        int(proto["float_decimals"]),
+        commands,
+        errors,
+        faults,
+        states,
+        params,
+        messages,
+        path,
+        int(proto.get("word_max", 0)),
+        int(proto.get("chunk_max", 0)),
+        rx_window,
+    )
 
 
 SPEC = load_spec()
@@ -455,8 +480,7 @@ def parse_frame(line: bytes) -> tuple[int | str | None, str]:
         raise ProtocolError(f"CRC field is not 4 hex digits: {text!r}", error="BAD_FRAME", seq=seq)
     expected = crc16(line[1:-5])
     if int(carried, 16) != expected:
-        raise ProtocolError(f"CRC mismatch in {text!r}: carries {carried}, text gives {expected:04X}",
-                            error="BAD_CRC", seq=seq)
+        raise ProtocolError(f"CRC mismatch in {text!r}: carries {carried}, text gives {expected:04X}", error="BAD_CRC", seq=seq)
     return seq, text[4:-5]
 
 
@@ -608,8 +632,7 @@ class Protocol:
                     raise ProtocolError(str(exc), error=exc.error, seq=seq) from None
             elif kind == "WORD":
                 if not _WORD.fullmatch(text) or len(text) > spec.word_max:
-                    raise ProtocolError(f"{text!r}: a name is 1..{spec.word_max} of A-Z a-z 0-9 . _ -",
-                                        error="BAD_ARG", seq=seq)
+                    raise ProtocolError(f"{text!r}: a name is 1..{spec.word_max} of A-Z a-z 0-9 . _ -", error="BAD_ARG", seq=seq)
                 word = text
             else:
                 if not _UINT.fullmatch(text) or int(text) > UINT_MAX:
@@ -648,8 +671,7 @@ class Protocol:
         text = " ".join([command, *words])
         limit = self.spec.line_max
         if len(text) + (FRAME_OVERHEAD if seq is not None else 0) > limit:
-            raise ProtocolError(f"request {text!r} is longer than the {self.spec.name}'s {limit}-byte line",
-                                error="TOO_LONG")
+            raise ProtocolError(f"request {text!r} is longer than the {self.spec.name}'s {limit}-byte line", error="TOO_LONG")
         line = encode_request(seq, text)
         self.parse_request(line)
         return line
@@ -666,13 +688,16 @@ class Protocol:
             raise ProtocolVersionError(
                 f"the {spec.name} speaks protocol version {identify.proto} (firmware {identify.fw}, build "
                 f"{identify.build}) but this host speaks version {spec.version}: flash the firmware from this "
-                f"checkout or use the matching host software")
+                f"checkout or use the matching host software"
+            )
         if identify.board != spec.board:
             raise ProtocolError(f"this port has a {identify.board!r}, not a {spec.board!r}")
         if params is not None:
-            wrong = [f"{name}: {spec.name} {value}, rig file {getattr(params, name)}"
-                     for name, value in identify.constants.items()
-                     if hasattr(params, name) and getattr(params, name) != value]
+            wrong = [
+                f"{name}: {spec.name} {value}, rig file {getattr(params, name)}"
+                for name, value in identify.constants.items()
+                if hasattr(params, name) and getattr(params, name) != value
+            ]
             if wrong:
                 raise ProtocolError(f"the {spec.name}'s rig constants differ from the rig file: " + "; ".join(wrong))
 
@@ -749,8 +774,13 @@ class Protocol:
         if words[:1] == ["err"]:
             if len(words) < 2 or words[1] not in self.spec.errors:
                 raise ProtocolError(f"'err' with an unknown error name: {payload!r}")
-            return Reply(seq, False, error=words[1], message=payload.split(" ", 2)[2] if len(words) > 2 else "",
-                         code=self.spec.errors[words[1]].code)
+            return Reply(
+                seq,
+                False,
+                error=words[1],
+                message=payload.split(" ", 2)[2] if len(words) > 2 else "",
+                code=self.spec.errors[words[1]].code,
+            )
         raise ProtocolError(f"not a {self.spec.name} reply: {payload!r}")
 
 

@@ -33,12 +33,28 @@ HEADER_PATH = header_path(SPEC)
 DOC_PATH = TARGETS[0][1]
 
 # C member type of each struct-backed field type (version and board are constants, not members).
-C_TYPES = {"u8": "uint8_t", "u16": "uint16_t", "u32": "uint32_t", "i16": "int16_t", "i32": "int32_t",
-           "float": "float", "str": "const char*", "state": "uint8_t", "fault": "uint8_t", "state_code": "uint8_t"}
+C_TYPES = {
+    "u8": "uint8_t",
+    "u16": "uint16_t",
+    "u32": "uint32_t",
+    "i16": "int16_t",
+    "i32": "int32_t",
+    "float": "float",
+    "str": "const char*",
+    "state": "uint8_t",
+    "fault": "uint8_t",
+    "state_code": "uint8_t",
+}
 NAME_TABLES = (("CMD", "commands"), ("ERR", "errors"), ("FAULT", "faults"), ("STATE", "states"), ("PARAM", "params"))
-ARG_SHAPES = {(): "PROTO_ARGS_NONE", ("NAME",): "PROTO_ARGS_NAME", ("NAME", "VALUE"): "PROTO_ARGS_NAME_VALUE",
-              ("VALUE",): "PROTO_ARGS_VALUE", ("WORD",): "PROTO_ARGS_WORD", ("UINT",): "PROTO_ARGS_UINT",
-              ("WORD", "UINT", "UINT"): "PROTO_ARGS_WORD_UINT_UINT"}
+ARG_SHAPES = {
+    (): "PROTO_ARGS_NONE",
+    ("NAME",): "PROTO_ARGS_NAME",
+    ("NAME", "VALUE"): "PROTO_ARGS_NAME_VALUE",
+    ("VALUE",): "PROTO_ARGS_VALUE",
+    ("WORD",): "PROTO_ARGS_WORD",
+    ("UINT",): "PROTO_ARGS_UINT",
+    ("WORD", "UINT", "UINT"): "PROTO_ARGS_WORD_UINT_UINT",
+}
 
 
 def _rel(path: Path) -> str:
@@ -121,8 +137,11 @@ def generate_header(spec: Spec = SPEC) -> str:
         f"#define PROTO_FLOAT_DECIMALS {spec.float_decimals}   // decimals of parameter values in replies",
         f"#define PROTO_WORD_MAX {spec.word_max}       // longest WORD argument (0: none)",
         f"#define PROTO_CHUNK_MAX {spec.chunk_max}     // largest binary read (0: none)",
-        *([f"#define PROTO_RX_WINDOW {spec.rx_window}     // bytes of requests a sender may have unanswered"]
-          if spec.rx_window else []),
+        *(
+            [f"#define PROTO_RX_WINDOW {spec.rx_window}     // bytes of requests a sender may have unanswered"]
+            if spec.rx_window
+            else []
+        ),
         "// The argument kinds this protocol's commands use (the parser compiles only what is used).",
         f"#define PROTO_USES_ARGS_WORD {int('WORD' in used)}",
         f"#define PROTO_USES_ARGS_UINT {int('UINT' in used)}",
@@ -130,18 +149,28 @@ def generate_header(spec: Spec = SPEC) -> str:
     ]
     labelled = any(c.labels for c in spec.commands.values())
     if labelled:  # a spec without labels gets the usage from the argument kinds, and no table
-        out += ["// Usage texts are in PROTO_CMD_USAGE (a name table: each command's arguments as `usage:` shows them).",
-                "#define PROTO_USES_USAGE_TEXT 1", ""]
-    _enum(out, "ProtoCmd", "PROTO_CMD_", [(c.name, c.code, c.description) for c in spec.commands.values()],
-          "PROTO_CMD_COUNT")
-    _enum(out, "ProtoErr", "PROTO_ERR_", [(e.name, e.code, e.description) for e in spec.errors.values()],
-          "PROTO_ERR_COUNT")
-    _enum(out, "ProtoFault", "PROTO_FAULT_", [(f.name, f.code, f"{f.phase}: {f.description}")
-                                              for f in spec.faults.values()], "PROTO_FAULT_COUNT")
-    _enum(out, "ProtoState", "PROTO_STATE_", [(s.name, s.code, s.description) for s in spec.states.values()],
-          "PROTO_STATE_COUNT")
-    _enum(out, "ProtoParam", "PROTO_PARAM_", [(p.name, p.code, f"{p.unit}: {p.description}")
-                                              for p in spec.params.values()], "PROTO_PARAM_COUNT")
+        out += [
+            "// Usage texts are in PROTO_CMD_USAGE (a name table: each command's arguments as `usage:` shows them).",
+            "#define PROTO_USES_USAGE_TEXT 1",
+            "",
+        ]
+    _enum(out, "ProtoCmd", "PROTO_CMD_", [(c.name, c.code, c.description) for c in spec.commands.values()], "PROTO_CMD_COUNT")
+    _enum(out, "ProtoErr", "PROTO_ERR_", [(e.name, e.code, e.description) for e in spec.errors.values()], "PROTO_ERR_COUNT")
+    _enum(
+        out,
+        "ProtoFault",
+        "PROTO_FAULT_",
+        [(f.name, f.code, f"{f.phase}: {f.description}") for f in spec.faults.values()],
+        "PROTO_FAULT_COUNT",
+    )
+    _enum(out, "ProtoState", "PROTO_STATE_", [(s.name, s.code, s.description) for s in spec.states.values()], "PROTO_STATE_COUNT")
+    _enum(
+        out,
+        "ProtoParam",
+        "PROTO_PARAM_",
+        [(p.name, p.code, f"{p.unit}: {p.description}") for p in spec.params.values()],
+        "PROTO_PARAM_COUNT",
+    )
     out.append("// The parameters' values by name, one float each in code order (lib/params/param_table: value k at byte 4 k).")
     out.append("struct ProtoParamValues {")
     for p in spec.params.values():
@@ -184,9 +213,10 @@ def generate_header(spec: Spec = SPEC) -> str:
             if f.type in C_TYPES:
                 out.append(f"    {C_TYPES[f.type]} {f.name};  // {_c_comment(f.description, 80)}")
         out += ["};", ""]
-    out.append("// Every message as X(UPPER, Pascal, name, keyed): keyed replies write \"name=value\", async ones values.")
-    entries = " ".join(f"X({m.name.upper()}, {_pascal(m.name)}, {m.name}, {int(m.style == 'reply')})"
-                       for m in spec.messages.values())
+    out.append('// Every message as X(UPPER, Pascal, name, keyed): keyed replies write "name=value", async ones values.')
+    entries = " ".join(
+        f"X({m.name.upper()}, {_pascal(m.name)}, {m.name}, {int(m.style == 'reply')})" for m in spec.messages.values()
+    )
     out += [f"#define PROTO_MESSAGES(X) {entries}", ""]
 
     out += ["#ifdef PROTO_DEFS_IMPL", "", "const ProtoCmdDef PROTO_CMDS[PROTO_CMD_COUNT] PROTO_ROM = {"]
@@ -229,20 +259,44 @@ def generate_doc_tables(spec: Spec = SPEC) -> dict[str, str]:
         return "any" if set(names) == every else ", ".join(s for s in spec.states if s in names)
 
     tables = {
-        "commands": _table(["Command", "Accepted in", "Reply", "Specific errors", "What it does"],
-                           [[f"`{c.usage}`", states(c.states), f"`{c.reply.split(' (')[0]}`"
-                             + (f" ({c.reply.split(' (', 1)[1]}" if " (" in c.reply else ""),
-                             ", ".join(c.errors + (("BAD_STATE",) if set(c.states) != every else ())) or "-",
-                             c.description] for c in spec.commands.values()]),
-        "errors": _table(["Code", "Name", "Meaning"],
-                         [[str(e.code), f"`{e.name}`", e.description] for e in spec.errors.values()]),
-        "faults": _table(["Code", "Name", "Phase", "Meaning"],
-                         [[str(f.code), f"`{f.name}`", f.phase, f.description] for f in spec.faults.values()]),
-        "states": _table(["Code", "Name", "Meaning"],
-                         [[str(s.code), f"`{s.name}`", s.description] for s in spec.states.values()]),
-        "params": _table(["Name", "Type", "Unit", "Min", "Max", "Default", "Description"],
-                         [[f"`{p.name}`", p.type + (" (live)" if p.live else ""), p.unit, _num(p.min), _num(p.max),
-                           _num(p.default), p.description] for p in spec.params.values()]),
+        "commands": _table(
+            ["Command", "Accepted in", "Reply", "Specific errors", "What it does"],
+            [
+                [
+                    f"`{c.usage}`",
+                    states(c.states),
+                    f"`{c.reply.split(' (')[0]}`" + (f" ({c.reply.split(' (', 1)[1]}" if " (" in c.reply else ""),
+                    ", ".join(c.errors + (("BAD_STATE",) if set(c.states) != every else ())) or "-",
+                    c.description,
+                ]
+                for c in spec.commands.values()
+            ],
+        ),
+        "errors": _table(
+            ["Code", "Name", "Meaning"], [[str(e.code), f"`{e.name}`", e.description] for e in spec.errors.values()]
+        ),
+        "faults": _table(
+            ["Code", "Name", "Phase", "Meaning"],
+            [[str(f.code), f"`{f.name}`", f.phase, f.description] for f in spec.faults.values()],
+        ),
+        "states": _table(
+            ["Code", "Name", "Meaning"], [[str(s.code), f"`{s.name}`", s.description] for s in spec.states.values()]
+        ),
+        "params": _table(
+            ["Name", "Type", "Unit", "Min", "Max", "Default", "Description"],
+            [
+                [
+                    f"`{p.name}`",
+                    p.type + (" (live)" if p.live else ""),
+                    p.unit,
+                    _num(p.min),
+                    _num(p.max),
+                    _num(p.default),
+                    p.description,
+                ]
+                for p in spec.params.values()
+            ],
+        ),
     }
     rows = []
     for m in spec.messages.values():
@@ -256,8 +310,10 @@ def generate_doc_tables(spec: Spec = SPEC) -> dict[str, str]:
 
 def _markers(name: str) -> tuple[str, str]:
     """The comment lines around a generated doc section."""
-    return (f"<!-- BEGIN GENERATED {name}: {GENERATOR} writes this table from the spec, do not edit -->",
-            f"<!-- END GENERATED {name} -->")
+    return (
+        f"<!-- BEGIN GENERATED {name}: {GENERATOR} writes this table from the spec, do not edit -->",
+        f"<!-- END GENERATED {name} -->",
+    )
 
 
 def update_doc(text: str, tables: dict[str, str], doc_path: Path = DOC_PATH) -> str:

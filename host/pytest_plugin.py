@@ -69,8 +69,7 @@ def _settings(request: pytest.FixtureRequest) -> dict:
 @pytest.fixture
 def virtual_drive(request: pytest.FixtureRequest) -> Iterator[DriveSession]:
     """A fresh emulated drive and its plant, connected and identified, on the rig's virtual clock."""
-    with build_rig("drive", _settings(request), drive_elf=_elf(request.config, "drive")) as rig, \
-            connect_drive(rig) as session:
+    with build_rig("drive", _settings(request), drive_elf=_elf(request.config, "drive")) as rig, connect_drive(rig) as session:
         yield session
 
 
@@ -88,8 +87,9 @@ def virtual_logger(request: pytest.FixtureRequest) -> Iterator[LoggerSession]:
 @pytest.fixture
 def virtual_landfish(request: pytest.FixtureRequest) -> Iterator[RobotSession]:
     """The whole virtual landfish (both boards and the robot), both connected and identified, on one virtual clock."""
-    with build_rig("landfish", _settings(request), drive_elf=_elf(request.config, "drive"),
-                   logger_elf=_elf(request.config, "logger")) as rig:
+    with build_rig(
+        "landfish", _settings(request), drive_elf=_elf(request.config, "drive"), logger_elf=_elf(request.config, "logger")
+    ) as rig:
         try:
             with connect_robot(rig) as session:
                 yield session

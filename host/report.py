@@ -41,7 +41,7 @@ class ModelGrid:
     steady: np.ndarray
     window_s: tuple[float, float]
     ramp_s: float
-    problem: str | None          # why some cells are empty
+    problem: str | None  # why some cells are empty
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,8 +72,9 @@ def trial_window_s(study: StudyResult) -> tuple[float, float]:
     return DEFAULT_WINDOW_S
 
 
-def model_grid(study: StudyResult, params: Params, window_s: tuple[float, float] | None = None,
-               ramp_s: float | None = None) -> ModelGrid:
+def model_grid(
+    study: StudyResult, params: Params, window_s: tuple[float, float] | None = None, ramp_s: float | None = None
+) -> ModelGrid:
     """The model run like every trial of the study (its frequency, amplitude, phase and duration, the drive's
     amplitude ramp, the trials' window), over the study's whole frequency x amplitude grid."""
     window = trial_window_s(study) if window_s is None else window_s
@@ -108,8 +109,10 @@ def trial_grid(study: StudyResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if trial.status in ("ok", "doubtful"):
             v[j, i], steady[j, i] = number(trial.record.get("v_ss_m_s")), bool(trial.record.get("steady", False))
             phi = trial.record.get("phi") or {}
-            marks = ["phi short" if phi.get("amplitude_short") else "phi over" if phi.get("amplitude_over") else "",
-                     "doubtful" if trial.status == "doubtful" else ""]
+            marks = [
+                "phi short" if phi.get("amplitude_short") else "phi over" if phi.get("amplitude_over") else "",
+                "doubtful" if trial.status == "doubtful" else "",
+            ]
             notes[j, i] = "\n".join(m for m in marks if m)
         else:
             notes[j, i] = "failed" if trial.status == "failed" else "not run"
@@ -117,6 +120,7 @@ def trial_grid(study: StudyResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 # --- the table ----------------------------------------------------------------------------------------------
+
 
 def _fmt(value: float, spec: str = ".4f", suffix: str = "") -> str:
     return f"{value:{spec}}{suffix}" if math.isfinite(value) else "–"
@@ -218,9 +222,14 @@ def table(study: StudyResult) -> tuple[list[str], list[Row]]:
             phi_text += " (short)"
         elif phi.get("amplitude_over"):
             phi_text += " (over)"
-        cells = [trial.spec.trial_id, f"{trial.spec.freq_hz:g}", f"{trial.spec.amp_deg:g}", _fmt(v),
-                 _fmt(_model_v(r, "commanded") if "commanded" in (r.get("model") or {}) else _model_v(r, None)),
-                 _fmt(_model_v(r, "measured_phi"))]
+        cells = [
+            trial.spec.trial_id,
+            f"{trial.spec.freq_hz:g}",
+            f"{trial.spec.amp_deg:g}",
+            _fmt(v),
+            _fmt(_model_v(r, "commanded") if "commanded" in (r.get("model") or {}) else _model_v(r, None)),
+            _fmt(_model_v(r, "measured_phi")),
+        ]
         if with_truth:
             truth = number((r.get("truth") or {}).get("v_ss_m_s"))
             cells += [_fmt(truth), _fmt(100 * (v / truth - 1), "+.2f", " %") if truth else "–"]
@@ -234,8 +243,7 @@ def table(study: StudyResult) -> tuple[list[str], list[Row]]:
             cells.append("–" if decode is None else str(decode))
         steady = "–" if trial.status not in ("ok", "doubtful") else ("yes" if r.get("steady") else "no")
         cells += [steady, status_text(trial.status)]
-        reasons = trial.reasons or ([{"code": "", "severity": trial.status, "detail": trial.reason}]
-                                    if trial.reason else [])
+        reasons = trial.reasons or ([{"code": "", "severity": trial.status, "detail": trial.reason}] if trial.reason else [])
         rows.append(Row(trial.spec.trial_id, cells, trial.status, trial.reason or "", reasons))
     return header, rows
 
@@ -259,6 +267,7 @@ def _reason_text(reason: dict) -> str:
 
 
 # --- the page -----------------------------------------------------------------------------------------------
+
 
 def _figures(study: StudyResult, trial: TrialOutcome) -> list[str]:
     """The trial's figures that exist, as paths relative to the study folder."""
@@ -305,35 +314,54 @@ def _header(study: StudyResult, params: Params, grid: ModelGrid) -> list[tuple[s
     sessions = rec.get("sessions") or []
     n_fail, n_doubt = len(study.failed), len(study.doubtful)
     n_pending = len(trials) - len(study.ok) - n_fail - n_doubt
-    counts = (f"{len(trials)}: {len(study.ok)} ok, {n_doubt} doubtful, {n_fail} failed"
-              + (f", {n_pending} not run" if n_pending else ""))
+    counts = f"{len(trials)}: {len(study.ok)} ok, {n_doubt} doubtful, {n_fail} failed" + (
+        f", {n_pending} not run" if n_pending else ""
+    )
     run_s = sum(number(t.elapsed_s) for t in trials if math.isfinite(number(t.elapsed_s)))
     errors = [abs(velocity_error(t.record)) for t in study.ok if math.isfinite(velocity_error(t.record))]
     losses = ", ".join(f"{n} {getattr(params, n):g}" for n in LOSS_NAMES)
-    out = [("Study", str(study.out_dir)),
-           ("When", f"started {_when(rec.get('created_at'))}, last updated {_when(rec.get('updated_at'))} "
-                    f"({len(sessions)} session{'s' if len(sessions) != 1 else ''}, {_duration(run_s)} of trials)"),
-           ("Rig", _rig_text(rec.get("rig"))),
-           ("Trials", counts),
-           ("Grid", f"{_span([float(t.spec.freq_hz) for t in trials], 'Hz')} x "
-                    f"{_span([float(t.spec.amp_deg) for t in trials], 'deg')}"),
-           ("Each trial", f"{_span([float(t.spec.duration_s) for t in trials], 's')}, phase beta "
-                          f"{_span([float(t.spec.beta_rad) for t in trials], 'rad')}, steady-state window "
-                          f"{grid.window_s[0]:g} to {grid.window_s[1]:g} s"),
-           ("Model losses", losses),
-           ("Agreement", (f"mean |trial / model - 1| {100 * sum(errors) / len(errors):.1f} % over {len(errors)} ok trials"
-                          if errors else "no ok trial with a model run")
-            + (f" (the {n_doubt + n_fail} doubtful or failed left out)" if n_doubt + n_fail else ""))]
+    out = [
+        ("Study", str(study.out_dir)),
+        (
+            "When",
+            f"started {_when(rec.get('created_at'))}, last updated {_when(rec.get('updated_at'))} "
+            f"({len(sessions)} session{'s' if len(sessions) != 1 else ''}, {_duration(run_s)} of trials)",
+        ),
+        ("Rig", _rig_text(rec.get("rig"))),
+        ("Trials", counts),
+        (
+            "Grid",
+            f"{_span([float(t.spec.freq_hz) for t in trials], 'Hz')} x {_span([float(t.spec.amp_deg) for t in trials], 'deg')}",
+        ),
+        (
+            "Each trial",
+            f"{_span([float(t.spec.duration_s) for t in trials], 's')}, phase beta "
+            f"{_span([float(t.spec.beta_rad) for t in trials], 'rad')}, steady-state window "
+            f"{grid.window_s[0]:g} to {grid.window_s[1]:g} s",
+        ),
+        ("Model losses", losses),
+        (
+            "Agreement",
+            (
+                f"mean |trial / model - 1| {100 * sum(errors) / len(errors):.1f} % over {len(errors)} ok trials"
+                if errors
+                else "no ok trial with a model run"
+            )
+            + (f" (the {n_doubt + n_fail} doubtful or failed left out)" if n_doubt + n_fail else ""),
+        ),
+    ]
     return out
 
 
 def _caption(grid: ModelGrid) -> str:
-    text = ("Steady-state forward velocity against the commanded tail frequency and amplitude, on one colour "
-            f"scale. a) the model at the rig's parameters (form (a), phi imposed, {grid.ramp_s:g} s amplitude ramp, "
-            f"window {grid.window_s[0]:g} to {grid.window_s[1]:g} s); b) the trials' odometry. "
-            "Hatched cells marked * were not steady; 'phi short' and 'phi over' mark a tail that swung more than "
-            "1 deg short of or beyond its commanded amplitude; 'doubtful' a trial whose data are in doubt (its reasons "
-            "are listed under the trial table).")
+    text = (
+        "Steady-state forward velocity against the commanded tail frequency and amplitude, on one colour "
+        f"scale. a) the model at the rig's parameters (form (a), phi imposed, {grid.ramp_s:g} s amplitude ramp, "
+        f"window {grid.window_s[0]:g} to {grid.window_s[1]:g} s); b) the trials' odometry. "
+        "Hatched cells marked * were not steady; 'phi short' and 'phi over' mark a tail that swung more than "
+        "1 deg short of or beyond its commanded amplitude; 'doubtful' a trial whose data are in doubt (its reasons "
+        "are listed under the trial table)."
+    )
     return text + (f" Some model cells are empty: {grid.problem}." if grid.problem else "")
 
 
@@ -363,11 +391,21 @@ def render_markdown(study: StudyResult, params: Params, grid: ModelGrid, heatmap
     if digests:
         lines += ["", f"Run digests ({DIGEST_NOTE}):", ""]
         lines += [f"- **{trial_id}** `{digest}`" for trial_id, digest in digests]
-    lines += ["", "v_ss is the head's mean velocity along the detrended path over whole tail periods in the window; "
-              "'odometry vs model' is the trial's v_ss over the model's (commanded sine) minus 1.", "", "## Each trial", ""]
+    lines += [
+        "",
+        "v_ss is the head's mean velocity along the detrended path over whole tail periods in the window; "
+        "'odometry vs model' is the trial's v_ss over the model's (commanded sine) minus 1.",
+        "",
+        "## Each trial",
+        "",
+    ]
     for trial in study.trials:
-        lines += [f"### {trial.spec.trial_id}", "",
-                  f"{trial.spec.freq_hz:g} Hz, {trial.spec.amp_deg:g} deg: {_trial_line(trial)}", ""]
+        lines += [
+            f"### {trial.spec.trial_id}",
+            "",
+            f"{trial.spec.freq_hz:g} Hz, {trial.spec.amp_deg:g} deg: {_trial_line(trial)}",
+            "",
+        ]
         lines += [f"![{Path(f).stem}]({f})" for f in _figures(study, trial)]
         lines.append("")
     lines += ["## Rig parameters", "", "| name | value |", "|---|---:|"]
@@ -425,16 +463,32 @@ def render_html(study: StudyResult, params: Params, grid: ModelGrid, heatmaps: s
     e = html.escape
     header, rows = table(study)
     numeric = {k for k, name in enumerate(header) if k and name not in ("motor limit", "wheel decode", "steady", "status")}
-    out = ["<!doctype html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
-           '<meta name="viewport" content="width=device-width, initial-scale=1">',
-           f"<title>Landfish study: {e(study.out_dir.name)}</title>", f"<style>{_CSS}</style>", "</head>", "<body>",
-           "<main>", "<h1>Landfish parameter study</h1>", '<dl class="meta">']
+    out = [
+        "<!doctype html>",
+        '<html lang="en">',
+        "<head>",
+        '<meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>Landfish study: {e(study.out_dir.name)}</title>",
+        f"<style>{_CSS}</style>",
+        "</head>",
+        "<body>",
+        "<main>",
+        "<h1>Landfish parameter study</h1>",
+        '<dl class="meta">',
+    ]
     out += [f"<dt>{e(label)}</dt><dd>{e(text)}</dd>" for label, text in _header(study, params, grid)]
     out += ["</dl>", "<h2>Steady-state velocity, model and trials (Fig. 7)</h2>", "<figure>"]
     if heatmaps:
         out.append(f'<a href="{e(heatmaps)}"><img src="{e(heatmaps)}" alt="model and trial heatmaps"></a>')
-    out += [f"<figcaption>{e(_caption(grid))}</figcaption>", "</figure>", "<h2>Trials</h2>", '<div class="scroll"><table>',
-            "<thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr></thead>", "<tbody>"]
+    out += [
+        f"<figcaption>{e(_caption(grid))}</figcaption>",
+        "</figure>",
+        "<h2>Trials</h2>",
+        '<div class="scroll"><table>',
+        "<thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr></thead>",
+        "<tbody>",
+    ]
     for row in rows:
         cells = []
         for k, text in enumerate(row.cells):
@@ -449,8 +503,11 @@ def render_html(study: StudyResult, params: Params, grid: ModelGrid, heatmaps: s
     details = status_details(rows)
     if details:
         out += ['<ul class="status-details">']
-        out += [f'<li class="{e(str(reason.get("severity")))}"><a href="#{_anchor(row.trial_id)}">{e(row.trial_id)}</a> '
-                f"{e(_reason_text(reason))}</li>" for row, reason in details]
+        out += [
+            f'<li class="{e(str(reason.get("severity")))}"><a href="#{_anchor(row.trial_id)}">{e(row.trial_id)}</a> '
+            f"{e(_reason_text(reason))}</li>"
+            for row, reason in details
+        ]
         out += ["</ul>"]
     digests = run_digests(study)
     if digests:
@@ -458,23 +515,27 @@ def render_html(study: StudyResult, params: Params, grid: ModelGrid, heatmaps: s
         out += [f"<li>{e(trial_id)} <code>{e(digest)}</code></li>" for trial_id, digest in digests]
         out += ["</ul>"]
     out += [
-            '<p class="note">v_ss is the head\'s mean velocity along the detrended path over whole tail periods in the '
-            "window; &ldquo;odometry vs model&rdquo; is the trial's v_ss over the model's (commanded sine) minus 1.</p>",
-            "<h2>Each trial</h2>"]
+        '<p class="note">v_ss is the head\'s mean velocity along the detrended path over whole tail periods in the '
+        "window; &ldquo;odometry vs model&rdquo; is the trial's v_ss over the model's (commanded sine) minus 1.</p>",
+        "<h2>Each trial</h2>",
+    ]
     for trial in study.trials:
         line = _trial_line(trial)
         cls = ' class="bad"' if trial.status == "failed" else ""
-        out += [f'<section id="{_anchor(trial.spec.trial_id)}">',
-                f"<h3>{e(trial.spec.trial_id)}: {trial.spec.freq_hz:g} Hz, {trial.spec.amp_deg:g} deg</h3>",
-                f"<p{cls}>{e(line)}</p>"]
+        out += [
+            f'<section id="{_anchor(trial.spec.trial_id)}">',
+            f"<h3>{e(trial.spec.trial_id)}: {trial.spec.freq_hz:g} Hz, {trial.spec.amp_deg:g} deg</h3>",
+            f"<p{cls}>{e(line)}</p>",
+        ]
         figures = _figures(study, trial)
         if figures:
-            out.append('<div class="figs">' + "".join(
-                f'<a href="{e(f)}"><img src="{e(f)}" alt="{e(Path(f).stem)}" loading="lazy"></a>' for f in figures)
-                + "</div>")
+            out.append(
+                '<div class="figs">'
+                + "".join(f'<a href="{e(f)}"><img src="{e(f)}" alt="{e(Path(f).stem)}" loading="lazy"></a>' for f in figures)
+                + "</div>"
+            )
         out.append("</section>")
-    out += ["<details><summary>Rig parameters</summary><table>",
-            "<thead><tr><th>name</th><th>value</th></tr></thead><tbody>"]
+    out += ["<details><summary>Rig parameters</summary><table>", "<thead><tr><th>name</th><th>value</th></tr></thead><tbody>"]
     out += [f'<tr><td>{e(name)}</td><td class="num">{value:g}</td></tr>' for name, value in params.as_dict().items()]
     out += ["</tbody></table></details>", "</main>", "</body>", "</html>"]
     return "\n".join(out) + "\n"
@@ -506,9 +567,18 @@ def write_report(study: StudyResult | str | Path, params: Params | None = None) 
     v, steady, notes = trial_grid(study)
     rig = study.record.get("rig") or {}
     label = f"{rig['rig']} rig" if isinstance(rig, dict) and rig.get("rig") else "rig"
-    heatmaps = plots.study_heatmaps_figure(study.out_dir / HEATMAPS_PNG, grid.freqs_hz, grid.amps_deg, grid.v_ss_m_s,
-                                           grid.steady, v, steady, trial_notes=notes, model_title="a) model",
-                                           trial_title=f"b) trials ({label}, odometry)")
+    heatmaps = plots.study_heatmaps_figure(
+        study.out_dir / HEATMAPS_PNG,
+        grid.freqs_hz,
+        grid.amps_deg,
+        grid.v_ss_m_s,
+        grid.steady,
+        v,
+        steady,
+        trial_notes=notes,
+        model_title="a) model",
+        trial_title=f"b) trials ({label}, odometry)",
+    )
     rel = heatmaps.relative_to(study.out_dir).as_posix()
     md = _write_text(study.out_dir / REPORT_MD, render_markdown(study, params, grid, rel))
     page = _write_text(study.out_dir / REPORT_HTML, render_html(study, params, grid, rel))

@@ -56,8 +56,10 @@ def _sha256_file(path: Path) -> str:
 
 def _elf_paths(board: str, drive_elf: Path | None, logger_elf: Path | None) -> dict[str, Path]:
     boards = ("drive", "logger") if board == "landfish" else (board,)
-    paths = {"drive": drive_elf or find_drive_firmware() if "drive" in boards else None,
-             "logger": logger_elf or find_logger_firmware() if "logger" in boards else None}
+    paths = {
+        "drive": drive_elf or find_drive_firmware() if "drive" in boards else None,
+        "logger": logger_elf or find_logger_firmware() if "logger" in boards else None,
+    }
     return {name: Path(path) for name, path in paths.items() if path is not None}
 
 
@@ -66,13 +68,26 @@ class RigRecorder:
     with the session's last cycle. The file is written whole under a temporary name and renamed at close, so a path
     holds either a complete recording or none."""
 
-    def __init__(self, path: str | Path, board: str, settings: dict, params: Params | None = None,
-                 drive_elf: Path | None = None, logger_elf: Path | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        board: str,
+        settings: dict,
+        params: Params | None = None,
+        drive_elf: Path | None = None,
+        logger_elf: Path | None = None,
+    ):
         self.path = Path(path)
         self._clock: RigClock | None = None
-        header = {"record": RECORD_KIND, "version": RECORD_VERSION, "rig": board, "settings": settings,
-                  "params": params.as_dict() if params is not None else None, "f_cpu_hz": F_CPU_HZ,
-                  "elf_sha256": {name: _sha256_file(p) for name, p in _elf_paths(board, drive_elf, logger_elf).items()}}
+        header = {
+            "record": RECORD_KIND,
+            "version": RECORD_VERSION,
+            "rig": board,
+            "settings": settings,
+            "params": params.as_dict() if params is not None else None,
+            "f_cpu_hz": F_CPU_HZ,
+            "elf_sha256": {name: _sha256_file(p) for name, p in _elf_paths(board, drive_elf, logger_elf).items()},
+        }
         image = card_image_of(board, settings)
         header["card_sha256"] = _sha256_file(image) if image is not None and image.exists() else None
         try:
@@ -98,8 +113,9 @@ class RigRecorder:
         self._chunk(board, "board", step, time_s, data)
 
     def _chunk(self, board: str, source: str, step: int, time_s: float, data: bytes) -> None:
-        self._write({"step": step, "cycle": round(time_s * F_CPU_HZ), "board": board, "from": source,
-                     "bytes": data.decode("latin-1")})
+        self._write(
+            {"step": step, "cycle": round(time_s * F_CPU_HZ), "board": board, "from": source, "bytes": data.decode("latin-1")}
+        )
 
     def close(self) -> None:
         """End the recording at the rig's present cycle and put it in place."""
@@ -113,8 +129,15 @@ class RigRecorder:
 
 
 @contextlib.contextmanager
-def recording(path: str | Path | None, board: str, settings: dict, rig, params: Params | None = None,
-              drive_elf: Path | None = None, logger_elf: Path | None = None) -> Iterator[RigRecorder | None]:
+def recording(
+    path: str | Path | None,
+    board: str,
+    settings: dict,
+    rig,
+    params: Params | None = None,
+    drive_elf: Path | None = None,
+    logger_elf: Path | None = None,
+) -> Iterator[RigRecorder | None]:
     """Record the session on a freshly built rig into path (nothing when path is None); enter it before any line
     joins the rig. The recording is closed, and so complete, however the session ends."""
     if path is None:
@@ -163,10 +186,12 @@ def read_recording(path: str | Path) -> Recording:
     except json.JSONDecodeError:
         header = {}
     if not isinstance(header, dict) or header.get("record") != RECORD_KIND:
-        raise RecordingError(f"{path} is not a landfish rig recording (see docs/trial.md, \"Record and replay\")")
+        raise RecordingError(f'{path} is not a landfish rig recording (see docs/trial.md, "Record and replay")')
     if header.get("version") != RECORD_VERSION or header.get("rig") not in RIG_BOARDS:
-        raise RecordingError(f"{path}: a recording of version {header.get('version')} for rig "
-                             f"'{header.get('rig')}'; this landfish reads version {RECORD_VERSION}")
+        raise RecordingError(
+            f"{path}: a recording of version {header.get('version')} for rig "
+            f"'{header.get('rig')}'; this landfish reads version {RECORD_VERSION}"
+        )
     chunks: list[Chunk] = []
     end = None
     for number, text in enumerate(lines[1:], start=2):
@@ -175,8 +200,11 @@ def read_recording(path: str | Path) -> Recording:
             if "end_step" in obj:
                 end = (int(obj["end_step"]), int(obj["end_cycle"]))
                 continue
-            chunks.append(Chunk(int(obj["step"]), int(obj["cycle"]), str(obj["board"]), str(obj["from"]),
-                                str(obj["bytes"]).encode("latin-1")))
+            chunks.append(
+                Chunk(
+                    int(obj["step"]), int(obj["cycle"]), str(obj["board"]), str(obj["from"]), str(obj["bytes"]).encode("latin-1")
+                )
+            )
         except (json.JSONDecodeError, KeyError, TypeError, ValueError, UnicodeEncodeError):
             raise RecordingError(f"{path}: line {number} is not a recorded chunk") from None
     if end is None:
@@ -189,28 +217,38 @@ class Divergence:
     """The first byte a board sent differently from the recording: another value, in another slice, or not at all."""
 
     board: str
-    byte_index: int            # in that board's output since power-up
-    step: int | None           # the slice the replay sent it in (None: the replay never sent it)
-    cycle: int | None          # the emulated cycle that slice ended at
+    byte_index: int  # in that board's output since power-up
+    step: int | None  # the slice the replay sent it in (None: the replay never sent it)
+    cycle: int | None  # the emulated cycle that slice ended at
     expected_step: int | None  # the slice the recording had it in (None: the recording has no such byte)
-    expected: bytes            # the recording's bytes from there (up to CONTEXT_BYTES)
-    got: bytes                 # the replay's bytes from there (that slice's)
+    expected: bytes  # the recording's bytes from there (up to CONTEXT_BYTES)
+    got: bytes  # the replay's bytes from there (that slice's)
 
     def describe(self) -> str:
         def show(data: bytes) -> str:
             return repr(data.decode("latin-1")) if data else "nothing"
 
-        where = (f"slice {self.step} (cycle {self.cycle})" if self.step is not None
-                 else f"slice {self.expected_step} (recorded)")
-        late = (f" in slice {self.expected_step}" if self.expected_step is not None and self.step is not None
-                and self.expected_step != self.step else "")
-        return (f"the {self.board} diverges at its output byte {self.byte_index}, {where}: expected "
-                f"{show(self.expected)}{late}, got {show(self.got)}")
+        where = f"slice {self.step} (cycle {self.cycle})" if self.step is not None else f"slice {self.expected_step} (recorded)"
+        late = (
+            f" in slice {self.expected_step}"
+            if self.expected_step is not None and self.step is not None and self.expected_step != self.step
+            else ""
+        )
+        return (
+            f"the {self.board} diverges at its output byte {self.byte_index}, {where}: expected "
+            f"{show(self.expected)}{late}, got {show(self.got)}"
+        )
 
     def as_dict(self) -> dict:
-        return {"board": self.board, "byte_index": self.byte_index, "step": self.step, "cycle": self.cycle,
-                "expected_step": self.expected_step, "expected": self.expected.decode("latin-1"),
-                "got": self.got.decode("latin-1")}
+        return {
+            "board": self.board,
+            "byte_index": self.byte_index,
+            "step": self.step,
+            "cycle": self.cycle,
+            "expected_step": self.expected_step,
+            "expected": self.expected.decode("latin-1"),
+            "got": self.got.decode("latin-1"),
+        }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -225,10 +263,17 @@ class ReplayResult:
     elf_changed: dict[str, bool]  # the ELF's sha256 differs from the recorded one
 
     def as_dict(self) -> dict:
-        return {"rig": self.board, "identical": self.identical, "end_step": self.end_step,
-                "end_cycle": self.end_cycle, "emulated_s": self.end_cycle / F_CPU_HZ, "host_bytes": self.host_bytes,
-                "board_bytes": self.board_bytes, "elf_changed": self.elf_changed,
-                "divergence": self.divergence.as_dict() if self.divergence is not None else None}
+        return {
+            "rig": self.board,
+            "identical": self.identical,
+            "end_step": self.end_step,
+            "end_cycle": self.end_cycle,
+            "emulated_s": self.end_cycle / F_CPU_HZ,
+            "host_bytes": self.host_bytes,
+            "board_bytes": self.board_bytes,
+            "elf_changed": self.elf_changed,
+            "divergence": self.divergence.as_dict() if self.divergence is not None else None,
+        }
 
 
 class _Expected:
@@ -244,8 +289,15 @@ class _Expected:
         for i, byte in enumerate(got):
             k = self.pos + i
             if k >= len(self.data) or self.data[k] != byte or self.steps[k] != step:
-                return Divergence(board, k, step, cycle, self.steps[k] if k < len(self.data) else None,
-                                  self.data[k:k + CONTEXT_BYTES], got[i:i + CONTEXT_BYTES])
+                return Divergence(
+                    board,
+                    k,
+                    step,
+                    cycle,
+                    self.steps[k] if k < len(self.data) else None,
+                    self.data[k : k + CONTEXT_BYTES],
+                    got[i : i + CONTEXT_BYTES],
+                )
         self.pos += len(got)
         return None
 
@@ -253,12 +305,15 @@ class _Expected:
         """The first recorded byte the replay never sent, if any."""
         if self.pos >= len(self.data):
             return None
-        return Divergence(board, self.pos, None, None, self.steps[self.pos],
-                          self.data[self.pos:self.pos + CONTEXT_BYTES], b"")
+        return Divergence(board, self.pos, None, None, self.steps[self.pos], self.data[self.pos : self.pos + CONTEXT_BYTES], b"")
 
 
-def replay(path: str | Path, drive_elf: Path | None = None, logger_elf: Path | None = None,
-           progress: Callable[[float], None] | None = None) -> ReplayResult:
+def replay(
+    path: str | Path,
+    drive_elf: Path | None = None,
+    logger_elf: Path | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> ReplayResult:
     """Run the boards' ELFs (default: this checkout's builds) against a recording's host bytes at their recorded
     cycles, comparing every byte the boards send with the recording; stops at the first divergence."""
     rec = read_recording(path)
@@ -275,14 +330,15 @@ def replay(path: str | Path, drive_elf: Path | None = None, logger_elf: Path | N
         if image is not None:
             # The recorded card, never the user's: replay on a copy, and only of the card as it was recorded.
             if rec.header.get("card_sha256") is None or not image.exists():
-                raise ParameterError(f"the recording used the card image {image}, which is gone or was new then; "
-                                     "replay needs the card as it was")
+                raise ParameterError(
+                    f"the recording used the card image {image}, which is gone or was new then; replay needs the card as it was"
+                )
             if _sha256_file(image) != rec.header["card_sha256"]:
-                raise ParameterError(f"the card image {image} changed since the recording; replay needs the card "
-                                     "as it was")
+                raise ParameterError(f"the card image {image} changed since the recording; replay needs the card as it was")
             settings["card_image"] = str(shutil.copyfile(image, Path(scratch) / "card.img"))
-        result = _replay_rig(rec, build_rig(board, settings, params, drive_elf=elfs.get("drive"),
-                                            logger_elf=elfs.get("logger")), progress)
+        result = _replay_rig(
+            rec, build_rig(board, settings, params, drive_elf=elfs.get("drive"), logger_elf=elfs.get("logger")), progress
+        )
     return dataclasses.replace(result, elf_changed=elf_changed)
 
 
@@ -296,10 +352,8 @@ def _replay_rig(rec: Recording, rig, progress) -> ReplayResult:
         links = rig_links(board, rig)
         unknown = {c.board for c in rec.chunks} - set(links)
         if unknown:
-            raise RecordingError(f"the recording has bytes for {', '.join(sorted(unknown))}, which a {board} rig "
-                                 "does not have")
-        expected = {name: _Expected([c for c in rec.chunks if c.source == "board" and c.board == name])
-                    for name in links}
+            raise RecordingError(f"the recording has bytes for {', '.join(sorted(unknown))}, which a {board} rig does not have")
+        expected = {name: _Expected([c for c in rec.chunks if c.source == "board" and c.board == name]) for name in links}
         step, nxt = 0, 0
 
         def take() -> Divergence | None:

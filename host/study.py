@@ -42,8 +42,21 @@ TRIAL_FILE = "trial.json"
 LOCK_FILE = ".study.lock"
 DEFAULT_DURATION_S = 45.0
 SPEC_FIELDS = ("trial_id", "freq_hz", "amp_deg", "beta_rad", "duration_s")
-TABLE_COLUMNS = ("trial_id", "freq_hz", "amp_deg", "status", "v_ss_m_s", "steady", "model_v_ss_m_s",
-                 "truth_v_ss_m_s", "phi_amplitude_deg", "amplitude_short", "elapsed_s", "reason", "reason_codes")
+TABLE_COLUMNS = (
+    "trial_id",
+    "freq_hz",
+    "amp_deg",
+    "status",
+    "v_ss_m_s",
+    "steady",
+    "model_v_ss_m_s",
+    "truth_v_ss_m_s",
+    "phi_amplitude_deg",
+    "amplitude_short",
+    "elapsed_s",
+    "reason",
+    "reason_codes",
+)
 _SAFE_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,23}")  # as TrialSpec takes them
 
 
@@ -79,14 +92,23 @@ def _same(a, b) -> bool:
 
 def spec_dict(spec) -> dict:
     """A spec's fields as JSON values."""
-    return {"trial_id": spec.trial_id, "freq_hz": float(spec.freq_hz), "amp_deg": float(spec.amp_deg),
-            "beta_rad": float(spec.beta_rad), "duration_s": float(spec.duration_s)}
+    return {
+        "trial_id": spec.trial_id,
+        "freq_hz": float(spec.freq_hz),
+        "amp_deg": float(spec.amp_deg),
+        "beta_rad": float(spec.beta_rad),
+        "duration_s": float(spec.duration_s),
+    }
 
 
 def _spec_from_dict(fields: dict):
-    return TrialSpec(freq_hz=float(fields["freq_hz"]), amp_deg=float(fields["amp_deg"]),
-                        beta_rad=float(fields.get("beta_rad", 0.0)), duration_s=float(fields["duration_s"]),
-                        trial_id=str(fields["trial_id"]))
+    return TrialSpec(
+        freq_hz=float(fields["freq_hz"]),
+        amp_deg=float(fields["amp_deg"]),
+        beta_rad=float(fields.get("beta_rad", 0.0)),
+        duration_s=float(fields["duration_s"]),
+        trial_id=str(fields["trial_id"]),
+    )
 
 
 def _check_spec(freq_hz, amp_deg, beta_rad, duration_s, trial_id: str) -> None:
@@ -104,8 +126,12 @@ def _check_spec(freq_hz, amp_deg, beta_rad, duration_s, trial_id: str) -> None:
         raise InputError(f"trial id '{trial_id}' is not a plain folder name (up to 24 letters, digits, '.', '_' or '-')")
 
 
-def study_specs(freqs_hz: Sequence[float] = PAPER_FREQS_HZ, amps_deg: Sequence[float] = PAPER_AMPS_DEG,
-                duration_s: float = DEFAULT_DURATION_S, beta_rad: float = 0.0) -> list:
+def study_specs(
+    freqs_hz: Sequence[float] = PAPER_FREQS_HZ,
+    amps_deg: Sequence[float] = PAPER_AMPS_DEG,
+    duration_s: float = DEFAULT_DURATION_S,
+    beta_rad: float = 0.0,
+) -> list:
     """Every (frequency, amplitude) trial, by frequency then amplitude; the defaults are the paper's 15.
 
     Raises InputError for an empty grid, a repeated value, or a value the rig cannot run.
@@ -120,8 +146,11 @@ def study_specs(freqs_hz: Sequence[float] = PAPER_FREQS_HZ, amps_deg: Sequence[f
     for f in freqs:
         for a in amps:
             _check_spec(f, a, beta_rad, duration_s, trial_id_for(f, a))
-    return [TrialSpec(freq_hz=f, amp_deg=a, beta_rad=float(beta_rad), duration_s=float(duration_s),
-                      trial_id=trial_id_for(f, a)) for f in freqs for a in amps]
+    return [
+        TrialSpec(freq_hz=f, amp_deg=a, beta_rad=float(beta_rad), duration_s=float(duration_s), trial_id=trial_id_for(f, a))
+        for f in freqs
+        for a in amps
+    ]
 
 
 def _with_ids(specs: Sequence) -> list:
@@ -140,6 +169,7 @@ def _with_ids(specs: Sequence) -> list:
 
 # --- results ------------------------------------------------------------------------------------------------
 
+
 @dataclasses.dataclass(frozen=True)
 class TrialOutcome:
     """One trial of a study: its spec, folder, trial.json contents ({} when it never ran) and timings."""
@@ -148,7 +178,7 @@ class TrialOutcome:
     folder: Path
     record: dict
     elapsed_s: float | None = None
-    kept: bool = False           # finished in an earlier session and not run again
+    kept: bool = False  # finished in an earlier session and not run again
 
     @property
     def status(self) -> str:
@@ -168,14 +198,21 @@ class TrialOutcome:
         """The trial's study.csv row."""
         r = self.record
         phi = (r.get("phi") or {}).get("realized") or {}
-        return {"trial_id": self.spec.trial_id, "freq_hz": float(self.spec.freq_hz), "amp_deg": float(self.spec.amp_deg),
-                "status": self.status, "v_ss_m_s": number(r.get("v_ss_m_s")), "steady": bool(r.get("steady", False)),
-                "model_v_ss_m_s": number((r.get("model") or {}).get("v_ss_m_s")),
-                "truth_v_ss_m_s": number((r.get("truth") or {}).get("v_ss_m_s")),
-                "phi_amplitude_deg": number(phi.get("amplitude_deg")),
-                "amplitude_short": bool((r.get("phi") or {}).get("amplitude_short", False)),
-                "elapsed_s": number(self.elapsed_s), "reason": self.reason or "",
-                "reason_codes": " ".join(str(x.get("code")) for x in self.reasons)}
+        return {
+            "trial_id": self.spec.trial_id,
+            "freq_hz": float(self.spec.freq_hz),
+            "amp_deg": float(self.spec.amp_deg),
+            "status": self.status,
+            "v_ss_m_s": number(r.get("v_ss_m_s")),
+            "steady": bool(r.get("steady", False)),
+            "model_v_ss_m_s": number((r.get("model") or {}).get("v_ss_m_s")),
+            "truth_v_ss_m_s": number((r.get("truth") or {}).get("v_ss_m_s")),
+            "phi_amplitude_deg": number(phi.get("amplitude_deg")),
+            "amplitude_short": bool((r.get("phi") or {}).get("amplitude_short", False)),
+            "elapsed_s": number(self.elapsed_s),
+            "reason": self.reason or "",
+            "reason_codes": " ".join(str(x.get("code")) for x in self.reasons),
+        }
 
 
 def number(value) -> float:
@@ -212,32 +249,46 @@ class StudyResult:
 
     def as_dict(self) -> dict:
         """The summary `landfish study --json` prints (without the report's paths)."""
-        def listed(trials):
-            return [{"trial_id": t.spec.trial_id, "reason": t.reason, "codes": [r.get("code") for r in t.reasons]}
-                    for t in trials]
 
-        return {"out": str(self.out_dir), "study": str(self.out_dir / STUDY_FILE), "trials": len(self.trials),
-                "ok": len(self.ok), "doubtful": len(self.doubtful), "failed": len(self.failed), "kept": len(self.kept),
-                "ran": len(self.trials) - len(self.kept),
-                "doubtful_trials": listed(self.doubtful), "failed_trials": listed(self.failed)}
+        def listed(trials):
+            return [
+                {"trial_id": t.spec.trial_id, "reason": t.reason, "codes": [r.get("code") for r in t.reasons]} for t in trials
+            ]
+
+        return {
+            "out": str(self.out_dir),
+            "study": str(self.out_dir / STUDY_FILE),
+            "trials": len(self.trials),
+            "ok": len(self.ok),
+            "doubtful": len(self.doubtful),
+            "failed": len(self.failed),
+            "kept": len(self.kept),
+            "ran": len(self.trials) - len(self.kept),
+            "doubtful_trials": listed(self.doubtful),
+            "failed_trials": listed(self.failed),
+        }
 
 
 # --- the study folder ---------------------------------------------------------------------------------------
+
 
 def _grid_text(specs: Sequence[dict]) -> str:
     freqs = sorted({s["freq_hz"] for s in specs})
     amps = sorted({s["amp_deg"] for s in specs})
     durations = sorted({s["duration_s"] for s in specs})
     betas = sorted({s["beta_rad"] for s in specs})
-    return (f"--freqs {' '.join(f'{f:g}' for f in freqs)} --amps-deg {' '.join(f'{a:g}' for a in amps)} "
-            f"--duration {'/'.join(f'{d:g}' for d in durations)} --beta {'/'.join(f'{b:g}' for b in betas)}")
+    return (
+        f"--freqs {' '.join(f'{f:g}' for f in freqs)} --amps-deg {' '.join(f'{a:g}' for a in amps)} "
+        f"--duration {'/'.join(f'{d:g}' for d in durations)} --beta {'/'.join(f'{b:g}' for b in betas)}"
+    )
 
 
 def _mismatch(recorded: list[dict], asked: list[dict]) -> str | None:
     """Why the trials asked for are not the ones the study folder was started with (None: they are)."""
     by_id = {s["trial_id"]: s for s in recorded}
     if set(by_id) == {s["trial_id"] for s in asked} and all(
-            all(_same(by_id[s["trial_id"]][k], s[k]) for k in SPEC_FIELDS) for s in asked):
+        all(_same(by_id[s["trial_id"]][k], s[k]) for k in SPEC_FIELDS) for s in asked
+    ):
         return None
     return f"it was started with {_grid_text(recorded)}, not {_grid_text(asked)}"
 
@@ -294,8 +345,9 @@ def _previous(folder: Path, spec) -> dict | None:
         return None
     fields = spec_dict(spec)
     if not all(_same(record.get(k), fields[k]) for k in SPEC_FIELDS):
-        raise StudyMismatchError(f"{folder / TRIAL_FILE} records another trial than {spec.trial_id} "
-                                 f"({_grid_text([fields])}); move the folder away")
+        raise StudyMismatchError(
+            f"{folder / TRIAL_FILE} records another trial than {spec.trial_id} ({_grid_text([fields])}); move the folder away"
+        )
     return record
 
 
@@ -349,8 +401,7 @@ def _result(out_dir: Path, specs: list, record: dict, kept: set[str]) -> StudyRe
 
 
 def _write_table(result: StudyResult) -> None:
-    write_csv_rows(result.out_dir / TABLE_FILE, TABLE_COLUMNS,
-                   ([t.table_row()[c] for c in TABLE_COLUMNS] for t in result.trials))
+    write_csv_rows(result.out_dir / TABLE_FILE, TABLE_COLUMNS, ([t.table_row()[c] for c in TABLE_COLUMNS] for t in result.trials))
 
 
 def load_study(out_dir: str | Path) -> StudyResult:
@@ -377,8 +428,7 @@ def _describe(outcome: dict) -> str:
     return f"FAILED: {outcome.get('reason')}"
 
 
-def _run_parallel(todo: list, out_dir: Path, run_trial: RunTrial, workers: int, begin, stopped, crashed,
-                  finish) -> None:
+def _run_parallel(todo: list, out_dir: Path, run_trial: RunTrial, workers: int, begin, stopped, crashed, finish) -> None:
     """The trials of todo in a pool of worker processes, each outcome recorded as it comes (see run_study)."""
     # spawn: a fresh interpreter, no threads or open ports inherited; the workers end with this process
     with worker_pool(min(workers, len(todo)), "spawn") as pool:
@@ -415,10 +465,20 @@ def _timed_trial(run_trial: RunTrial, spec, folder: Path) -> tuple[dict, float]:
     return outcome, time.monotonic() - start
 
 
-def run_study(specs: Sequence, out_dir: str | Path, run_trial: RunTrial, progress: bool | None = None,
-              retry_failed: bool = True, *, rig: dict | None = None, params=None,
-              log: Callable[[str], None] | None = None, workers: int = 1, retry_doubtful: bool = False,
-              scheduler: str | None = None) -> StudyResult:
+def run_study(
+    specs: Sequence,
+    out_dir: str | Path,
+    run_trial: RunTrial,
+    progress: bool | None = None,
+    retry_failed: bool = True,
+    *,
+    rig: dict | None = None,
+    params=None,
+    log: Callable[[str], None] | None = None,
+    workers: int = 1,
+    retry_doubtful: bool = False,
+    scheduler: str | None = None,
+) -> StudyResult:
     """Run every trial of a study into out_dir, one folder per trial, resuming what an earlier session left.
 
     A trial whose folder already holds an ok or doubtful trial.json for the same spec is kept (a doubtful
@@ -442,17 +502,22 @@ def run_study(specs: Sequence, out_dir: str | Path, run_trial: RunTrial, progres
         client = None
         if scheduler:  # before the folder is touched: an unreachable scheduler leaves nothing behind
             client = stack.enter_context(connect(scheduler))
-        return _run_study(specs, out_dir, run_trial, progress, retry_failed, retry_doubtful, rig, params, say, workers,
-                          client)
+        return _run_study(specs, out_dir, run_trial, progress, retry_failed, retry_doubtful, rig, params, say, workers, client)
 
 
-def _run_study(specs, out_dir: Path, run_trial, progress, retry_failed, retry_doubtful, rig, params, say, workers,
-               client) -> StudyResult:
+def _run_study(
+    specs, out_dir: Path, run_trial, progress, retry_failed, retry_doubtful, rig, params, say, workers, client
+) -> StudyResult:
     """run_study's work, with the cluster's client when there is one."""
     with _locked(out_dir):
         record = check_resume(out_dir, specs) or {
-            "format": STUDY_FORMAT, "version": STUDY_VERSION, "created_at": _now(), "specs": [spec_dict(s) for s in specs],
-            "trials": {}, "sessions": []}
+            "format": STUDY_FORMAT,
+            "version": STUDY_VERSION,
+            "created_at": _now(),
+            "specs": [spec_dict(s) for s in specs],
+            "trials": {},
+            "sessions": [],
+        }
         session = {"started_at": _now(), "finished_at": None, "rig": rig, "ran": 0, "kept": 0}
         record["sessions"].append(session)
         if rig is not None:
@@ -468,6 +533,7 @@ def _run_study(specs, out_dir: Path, run_trial, progress, retry_failed, retry_do
 
         save()
         with tqdm(total=len(specs), unit="trial", desc="study", disable=None if progress is None else not progress) as bar:
+
             def tell(line: str) -> None:
                 with tqdm.external_write_mode():
                     say(line)
@@ -504,13 +570,15 @@ def _run_study(specs, out_dir: Path, run_trial, progress, retry_failed, retry_do
                 save()
 
             def crashed(spec, exc: BaseException, trace: str) -> dict:
-                return dict(spec_dict(spec), traceback=trace,
-                            **status_fields([failure("runner_crashed", f"{type(exc).__name__}: {exc}")]))
+                return dict(
+                    spec_dict(spec), traceback=trace, **status_fields([failure("runner_crashed", f"{type(exc).__name__}: {exc}")])
+                )
 
             def finish(spec, outcome: dict, elapsed: float) -> None:
                 write_json(out_dir / spec.trial_id / TRIAL_FILE, outcome)
-                trials[spec.trial_id].update(status=outcome["status"], reason=outcome.get("reason"),
-                                             elapsed_s=elapsed, finished_at=_now())
+                trials[spec.trial_id].update(
+                    status=outcome["status"], reason=outcome.get("reason"), elapsed_s=elapsed, finished_at=_now()
+                )
                 session["ran"] += 1
                 save()
                 tell(f"{spec.trial_id}: {_describe(outcome)}" + (f" in {elapsed:.1f} s" if math.isfinite(elapsed) else ""))
@@ -545,4 +613,3 @@ def _run_study(specs, out_dir: Path, run_trial, progress, retry_failed, retry_do
         result = _result(out_dir, specs, record, kept)
         _write_table(result)
     return result
-

@@ -151,8 +151,7 @@ def _run_tasks(todo, out_dir, run_trial, client, begin, stopped, crashed, finish
     futures = {}
     for spec in todo:
         begin(spec, "queued")
-        futures[client.submit(remote_trial, runner, spec, key=f"landfish-trial-{spec.trial_id}-{session}",
-                              pure=False)] = spec
+        futures[client.submit(remote_trial, runner, spec, key=f"landfish-trial-{spec.trial_id}-{session}", pure=False)] = spec
     done: set[str] = set()
     try:
         for future in as_completed(futures):

@@ -30,8 +30,8 @@ from host.analysis.window import DEFAULT_WINDOW_S
 from host.study import load_study
 
 PHI_SOURCES = ("measured", "commanded")
-PHI_RESIDUAL_LIMIT_DEG = 0.25    # 12-bit quantization alone is 0.025 deg RMS
-U0_SPAN_S = 0.1                  # the head's speed at the RUN edge: a line through the wheels' last 0.1 s before it
+PHI_RESIDUAL_LIMIT_DEG = 0.25  # 12-bit quantization alone is 0.025 deg RMS
+U0_SPAN_S = 0.1  # the head's speed at the RUN edge: a line through the wheels' last 0.1 s before it
 LEAVE_OUT_RULES = ("status", "warnings", "not steady", "log", "phi")
 
 
@@ -52,21 +52,28 @@ class StudyFit:
     phi_source: str
     result: FitResult
     left_out: list[LeftOut]
-    plant: dict[str, float] | None    # the virtual plant's loss coefficients (study.json's params), else None
+    plant: dict[str, float] | None  # the virtual plant's loss coefficients (study.json's params), else None
 
     def as_dict(self) -> dict:
         """JSON fields: the fit's, plus phi, trials_used, left_out and plant (with each fitted value's error)."""
-        out = {**self.result.as_dict(), "study": str(self.study), "phi": self.phi_source,
-               "trials_used": len(self.result.trials),
-               "left_out": [dataclasses.asdict(x) for x in self.left_out], "plant": self.plant}
+        out = {
+            **self.result.as_dict(),
+            "study": str(self.study),
+            "phi": self.phi_source,
+            "trials_used": len(self.result.trials),
+            "left_out": [dataclasses.asdict(x) for x in self.left_out],
+            "plant": self.plant,
+        }
         if self.plant is not None:
-            out["plant_relative_error"] = {n: v / self.plant[n] - 1 if self.plant[n] else None
-                                           for n, v in self.result.values.items()}
+            out["plant_relative_error"] = {
+                n: v / self.plant[n] - 1 if self.plant[n] else None for n, v in self.result.values.items()
+            }
         return out
 
 
-def study_fit_trials(study_dir: str | Path, params: Params, phi_source: str = "measured",
-                     window_s: tuple[float, float] | None = None) -> tuple[list[FitTrial], list[LeftOut]]:
+def study_fit_trials(
+    study_dir: str | Path, params: Params, phi_source: str = "measured", window_s: tuple[float, float] | None = None
+) -> tuple[list[FitTrial], list[LeftOut]]:
     """The trials of a study folder the fit can use, and those it leaves out with why (the module docstring).
 
     window_s: the steady window (default: each trial's own, from its trial.json). Raises InputError for a
@@ -120,12 +127,16 @@ def _fit_trial(folder: Path, record: dict, params: Params, phi_source: str, wind
     freq = float(record.get("freq_hz") or data.freq_hz)
     amp = float(record.get("amp_deg") or data.amp_deg)
     t = np.asarray(data.t_s, float)
-    head_m = 0.5 * (counts_to_metres(data.wheel_fl_counts, params.wheel_counts_per_rev, params.wheel_diameter)
-                    + counts_to_metres(data.wheel_fr_counts, params.wheel_counts_per_rev, params.wheel_diameter))
+    head_m = 0.5 * (
+        counts_to_metres(data.wheel_fl_counts, params.wheel_counts_per_rev, params.wheel_diameter)
+        + counts_to_metres(data.wheel_fr_counts, params.wheel_counts_per_rev, params.wheel_diameter)
+    )
     pre_t = np.asarray(data.pre_motion_t_s, float)
     pre_counts = np.asarray(data.pre_motion_wheel_counts)
-    pre_m = 0.5 * (counts_to_metres(pre_counts[:, 0], params.wheel_counts_per_rev, params.wheel_diameter)
-                   + counts_to_metres(pre_counts[:, 1], params.wheel_counts_per_rev, params.wheel_diameter))
+    pre_m = 0.5 * (
+        counts_to_metres(pre_counts[:, 0], params.wheel_counts_per_rev, params.wheel_diameter)
+        + counts_to_metres(pre_counts[:, 1], params.wheel_counts_per_rev, params.wheel_diameter)
+    )
     near = pre_t >= -U0_SPAN_S
     if near.sum() < 2:
         near = np.arange(pre_t.size) >= pre_t.size - 2
@@ -146,9 +157,12 @@ def _fit_trial(folder: Path, record: dict, params: Params, phi_source: str, wind
             raise _LeaveOut("phi", f"{log_name}: {exc}") from None
         residual_deg = math.degrees(phi.rms_residual_rad)
         if residual_deg > PHI_RESIDUAL_LIMIT_DEG:
-            raise _LeaveOut("phi", f"the smoothed phi misses the joint's samples by {residual_deg:.2f} deg RMS "
-                                   f"(limit {PHI_RESIDUAL_LIMIT_DEG:g}): the joint moved faster than the model's phi "
-                                   "can follow (a stop contact?)")
+            raise _LeaveOut(
+                "phi",
+                f"the smoothed phi misses the joint's samples by {residual_deg:.2f} deg RMS "
+                f"(limit {PHI_RESIDUAL_LIMIT_DEG:g}): the joint moved faster than the model's phi "
+                "can follow (a stop contact?)",
+            )
         if phi.end_s < window_s[0] + measured.n_periods / freq:
             raise _LeaveOut("log", f"{log_name}: the joint's samples end at {phi.end_s:g} s, inside the window")
     return FitTrial(str(record.get("trial_id") or folder.name), freq, amp, phi, u0, window_s, measured)
@@ -174,8 +188,13 @@ def plant_losses(study_dir: str | Path) -> dict[str, float] | None:
     return {n: float(values.get(n, getattr(defaults, n))) for n in LOSS_NAMES}
 
 
-def fit_study(study_dir: str | Path, params: Params, names: Sequence[str], phi_source: str = "measured",
-              window_s: tuple[float, float] | None = None) -> StudyFit:
+def fit_study(
+    study_dir: str | Path,
+    params: Params,
+    names: Sequence[str],
+    phi_source: str = "measured",
+    window_s: tuple[float, float] | None = None,
+) -> StudyFit:
     """Fit the named loss coefficients to a study folder's usable trials (study_fit_trials) and say which were left
     out; InputError when too few trials remain."""
     trials, left = study_fit_trials(study_dir, params, phi_source, window_s)

@@ -38,8 +38,7 @@ class PortInfo:
 
 def list_serial_ports() -> list[PortInfo]:
     """Every serial port pyserial can see, sorted by device path."""
-    ports = [PortInfo(p.device, p.description or "", p.hwid or "", p.vid, p.pid, p.serial_number)
-             for p in list_ports.comports()]
+    ports = [PortInfo(p.device, p.description or "", p.hwid or "", p.vid, p.pid, p.serial_number) for p in list_ports.comports()]
     return sorted(ports, key=lambda p: p.device)
 
 

@@ -51,9 +51,9 @@ from host.transport import TransportError
 from host.trial_status import Reason, failure, status_fields
 
 VIRTUAL_RTC_EPOCH_S = 1_798_761_600  # 2027-01-01T00:00:00Z: the RTC a virtual trial sets
-EDGE_MARGIN = 1.25        # a trial's predicted wheel edge rate times this must fit its decoder's capacity
-STILL_S = 2.0             # emulated/device seconds of stillness logged before the gait starts
-SETTLE_S = 0.5            # after the gait's ramp-out, before the log is closed
+EDGE_MARGIN = 1.25  # a trial's predicted wheel edge rate times this must fit its decoder's capacity
+STILL_S = 2.0  # emulated/device seconds of stillness logged before the gait starts
+SETTLE_S = 0.5  # after the gait's ramp-out, before the log is closed
 TRIAL_JSON = "trial.json"
 RIG_RECORD_NAME = "rig-record.jsonl"  # a trial's recording of its rig's links in its folder (study --record)
 Progress = Callable[[str, float], None]  # (stage, fraction of that stage done)
@@ -96,32 +96,49 @@ class TrialRunner:
     trial's folder (a study); connect then takes record=PATH. rtc_epoch_s: the logger clock's setting (None:
     run_trial's default)."""
 
-    def __init__(self, connect: Connect, params: Params, window_s: tuple[float, float] | None = None,
-                 record: Path | bool | None = None, rtc_epoch_s: int | None = None):
+    def __init__(
+        self,
+        connect: Connect,
+        params: Params,
+        window_s: tuple[float, float] | None = None,
+        record: Path | bool | None = None,
+        rtc_epoch_s: int | None = None,
+    ):
         self.connect, self.params, self.window_s = connect, params, window_s
         self.record, self.rtc_epoch_s = record, rtc_epoch_s
 
     def __call__(self, spec: TrialSpec, out_dir: Path, progress: Progress | None = None) -> dict:
         record = self.record if isinstance(self.record, Path) else Path(out_dir) / RIG_RECORD_NAME if self.record else None
         connect = functools.partial(self.connect, record=record) if record is not None else self.connect
-        return run_trial(spec, out_dir, connect, self.params, progress=progress, window_s=self.window_s,
-                         rtc_epoch_s=self.rtc_epoch_s)
+        return run_trial(
+            spec, out_dir, connect, self.params, progress=progress, window_s=self.window_s, rtc_epoch_s=self.rtc_epoch_s
+        )
 
 
-def trial_runner(drive_port: str | None, logger_port: str | None, rig: str | None, rig_sets: list[str],
-                 params: Params, window_s: tuple[float, float] | None = None, ship_firmware: bool = False,
-                 record: Path | bool | None = None, rtc_epoch_s: int | None = None) -> TrialRunner:
+def trial_runner(
+    drive_port: str | None,
+    logger_port: str | None,
+    rig: str | None,
+    rig_sets: list[str],
+    params: Params,
+    window_s: tuple[float, float] | None = None,
+    ship_firmware: bool = False,
+    record: Path | bool | None = None,
+    rtc_epoch_s: int | None = None,
+) -> TrialRunner:
     """The TrialRunner for the robot on its two ports or for the virtual landfish (host.board_session.rig_choice's
     rules); a bad rig option or setting raises before any trial. ship_firmware: the virtual landfish's ELFs travel
     with the runner as bytes (host/study_cluster.py), for machines that have not built them. record and rtc_epoch_s:
     see TrialRunner (record needs the virtual landfish)."""
     if rtc_epoch_s is not None and not 0 <= rtc_epoch_s < 2**32:
         raise ParameterError(f"--rtc-epoch must be seconds since 1970 within 0 .. {2**32 - 1}, not {rtc_epoch_s}")
-    virtual = rig_choice(rig, rig_sets, {"--drive-port": drive_port, "--logger-port": logger_port},
-                         Path(RIG_RECORD_NAME) if record else None)
+    virtual = rig_choice(
+        rig, rig_sets, {"--drive-port": drive_port, "--logger-port": logger_port}, Path(RIG_RECORD_NAME) if record else None
+    )
     if virtual is None:
-        return TrialRunner(functools.partial(robot_on_ports, drive_port, logger_port, params), params, window_s,
-                           rtc_epoch_s=rtc_epoch_s)
+        return TrialRunner(
+            functools.partial(robot_on_ports, drive_port, logger_port, params), params, window_s, rtc_epoch_s=rtc_epoch_s
+        )
     landfish_settings(virtual)  # a bad name or value is refused before anything starts
     virtual = dataclasses.replace(virtual, record=None)  # each trial's own recording: TrialRunner names its file
     if ship_firmware:
@@ -156,9 +173,11 @@ def wheel_speed_refusal(spec: TrialSpec, params: Params, decoder: str) -> str | 
     rate = predicted_edge_rate(spec, params)
     if rate * EDGE_MARGIN <= limit:
         return None
-    return (f"the model puts the wheels at up to {rate:,.0f} edges/s, more than the {limit:,} per wheel "
-            f"(with a {EDGE_MARGIN:g}x margin) the logger's {decoder} decoder counts: fit the LS7366R wheel counters "
-            "(docs/wiring.md) or run a slower gait")
+    return (
+        f"the model puts the wheels at up to {rate:,.0f} edges/s, more than the {limit:,} per wheel "
+        f"(with a {EDGE_MARGIN:g}x margin) the logger's {decoder} decoder counts: fit the LS7366R wheel counters "
+        "(docs/wiring.md) or run a slower gait"
+    )
 
 
 def _failed(spec: TrialSpec, out_dir: Path, reasons: list[Reason], started: float, extra: dict | None = None) -> dict:
@@ -171,9 +190,14 @@ def check_trial_inputs(spec: TrialSpec, params: Params, window_s: tuple[float, f
     """Refuse, before anything is made or moved, what the boards or the analysis would refuse later: the gait's values
     against the drive's and the logger's ranges (their protocol specs), the rig constants against the logger's, and
     the steady window against the gait's length. ParameterError, one line."""
-    values = {"amp_deg": spec.amp_deg, "freq_hz": spec.freq_hz, "beta_rad": spec.beta_rad,
-              "wheel_counts_per_rev": params.wheel_counts_per_rev, "wheel_diameter_m": params.wheel_diameter,
-              "track_width_m": params.track_width}
+    values = {
+        "amp_deg": spec.amp_deg,
+        "freq_hz": spec.freq_hz,
+        "beta_rad": spec.beta_rad,
+        "wheel_counts_per_rev": params.wheel_counts_per_rev,
+        "wheel_diameter_m": params.wheel_diameter,
+        "track_width_m": params.track_width,
+    }
     for board, board_spec in (("drive", SPEC), ("logger", LOGGER_SPEC)):
         for name, value in values.items():
             if name in board_spec.params:
@@ -188,9 +212,15 @@ def check_trial_inputs(spec: TrialSpec, params: Params, window_s: tuple[float, f
             raise ParameterError(f"--window: {exc} (the gait's --duration)") from None
 
 
-def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Params,
-              progress: Progress | None = None, window_s: tuple[float, float] | None = None,
-              rtc_epoch_s: int | None = None) -> dict:
+def run_trial(
+    spec: TrialSpec,
+    out_dir: str | Path,
+    connect: Connect,
+    params: Params,
+    progress: Progress | None = None,
+    window_s: tuple[float, float] | None = None,
+    rtc_epoch_s: int | None = None,
+) -> dict:
     """Run one trial into out_dir (see the module docstring); returns what trial.json holds. rtc_epoch_s: what the
     logger's clock is set to (default: VIRTUAL_RTC_EPOCH_S on a virtual rig, this computer's clock on a real one)."""
     check_trial_inputs(spec, params, window_s)
@@ -213,9 +243,16 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
             if rtc_epoch_s is None:
                 rtc_epoch_s = VIRTUAL_RTC_EPOCH_S if boards.rig is not None else int(dt.datetime.now(dt.UTC).timestamp())
             logger.rtc(rtc_epoch_s)
-            logger.set_all([("amp_deg", spec.amp_deg), ("freq_hz", spec.freq_hz), ("beta_rad", spec.beta_rad),
-                            ("wheel_counts_per_rev", params.wheel_counts_per_rev),
-                            ("wheel_diameter_m", params.wheel_diameter), ("track_width_m", params.track_width)])
+            logger.set_all(
+                [
+                    ("amp_deg", spec.amp_deg),
+                    ("freq_hz", spec.freq_hz),
+                    ("beta_rad", spec.beta_rad),
+                    ("wheel_counts_per_rev", params.wheel_counts_per_rev),
+                    ("wheel_diameter_m", params.wheel_diameter),
+                    ("track_width_m", params.track_width),
+                ]
+            )
             drive.set_all([("amp_deg", spec.amp_deg), ("freq_hz", spec.freq_hz), ("beta_rad", spec.beta_rad)])
             stage = "calibrating the drive"
             report(stage, 0.0)
@@ -226,16 +263,18 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
             started_log = logger.start(spec.trial_id)
             _wait_device_s(drive, STILL_S)
             stage = "running the gait"
-            motor_limit = drive.run(spec.duration_s, telemetry_hz=0,
-                                    progress=lambda fraction: report("running the gait", fraction)).motor_limit
+            motor_limit = drive.run(
+                spec.duration_s, telemetry_hz=0, progress=lambda fraction: report("running the gait", fraction)
+            ).motor_limit
             _wait_device_s(drive, SETTLE_S)
             stage = "closing the log"
             closed = logger.stop()
             name = started_log["file"]
             stage = "downloading the log"
             entry = logger.entry(name)
-            result = logger.download(name, out_dir, entry=entry,
-                                     progress=lambda done, total: report("downloading the log", done / max(1, total)))
+            result = logger.download(
+                name, out_dir, entry=entry, progress=lambda done, total: report("downloading the log", done / max(1, total))
+            )
             truth = None
             if boards.rig is not None:
                 boards.rig.stop()
@@ -256,14 +295,28 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
         return _failed(spec, out_dir, [failure("rig_fault", f"{stage}: {exc}")], started)
     report("analysing", 0.0)
     try:
-        summary = analyse_trial_folder(spec, out_dir, result.path, params, window_s, truth,
-                                       run_edges if truth is not None else None, closed.get("overruns"), motor_limit)
+        summary = analyse_trial_folder(
+            spec,
+            out_dir,
+            result.path,
+            params,
+            window_s,
+            truth,
+            run_edges if truth is not None else None,
+            closed.get("overruns"),
+            motor_limit,
+        )
     except LandfishError as exc:
         reasons = [failure("analysis_failed", f"analysing: {exc}")]
         with contextlib.suppress(LandfishError, OSError):
             reasons += log_checks(read_log(result.path), params, closed.get("overruns"))[0]
-        return _failed(spec, out_dir, reasons, started,
-                       {"log": result.path.name, "log_crc32": f"{result.crc32:08x}" if result.crc32 else None})
+        return _failed(
+            spec,
+            out_dir,
+            reasons,
+            started,
+            {"log": result.path.name, "log_crc32": f"{result.crc32:08x}" if result.crc32 else None},
+        )
     truth_path = out_dir / "truth.npz"
     if truth is not None:
         with np.load(truth_path) as saved:
@@ -271,18 +324,32 @@ def run_trial(spec: TrialSpec, out_dir: str | Path, connect: Connect, params: Pa
     summary["digest"] = run_digest(result.path.read_bytes(), truth_arrays if truth is not None else None)
     if truth is not None:
         summary["rig_seeds"] = rig_seeds
-    summary.update({"log": result.path.name, "log_verified": result.verified, "log_samples": closed.get("samples"),
-                    "log_overruns": closed.get("overruns"), "download_bytes_per_s": result.bytes_per_s,
-                    "wall_s": time.monotonic() - started})
+    summary.update(
+        {
+            "log": result.path.name,
+            "log_verified": result.verified,
+            "log_samples": closed.get("samples"),
+            "log_overruns": closed.get("overruns"),
+            "download_bytes_per_s": result.bytes_per_s,
+            "wall_s": time.monotonic() - started,
+        }
+    )
     write_json(out_dir / TRIAL_JSON, summary)
     report("done", 1.0)
     return summary
 
 
-def analyse_trial_folder(spec: TrialSpec, out_dir: Path, log_path: Path, params: Params,
-                         window_s: tuple[float, float] | None = None, truth: dict | None = None,
-                         run_edges: list | None = None, logger_overruns: int | None = None,
-                         motor_limit: dict | None = None) -> dict:
+def analyse_trial_folder(
+    spec: TrialSpec,
+    out_dir: Path,
+    log_path: Path,
+    params: Params,
+    window_s: tuple[float, float] | None = None,
+    truth: dict | None = None,
+    run_edges: list | None = None,
+    logger_overruns: int | None = None,
+    motor_limit: dict | None = None,
+) -> dict:
     """Parse, export, analyse and draw one downloaded log; with a virtual rig's truth, compare with it; judge the
     data (host/trial_status.py: the status, its reasons, the wheels' facts), a motor-limited run against the
     amplitude the drive reported (motor_limit, DriveClient.motor_limit)."""
@@ -293,15 +360,15 @@ def analyse_trial_folder(spec: TrialSpec, out_dir: Path, log_path: Path, params:
     export(log, out_dir / "log.csv")
     data = trial_from_log(log_path)
     analysis = analyze_trial(data, params, window)
-    payload = {**spec.as_dict(), "status": "ok", "reason": None, **analysis.as_dict(),
-               "wheel_decoder": wheel_decoder_of(log)}
+    payload = {**spec.as_dict(), "status": "ok", "reason": None, **analysis.as_dict(), "wheel_decoder": wheel_decoder_of(log)}
     if truth is not None:
         payload["truth"] = compare_with_truth(analysis, truth, run_edges or [], params, window)
     payload["motor_limit"] = motor_limit  # the drive's own report before the run
     reasons, payload["wheels"] = log_checks(log, params, logger_overruns)
     payload.update(status_fields(reasons + trial_status.record_checks(payload)))
-    figures = plots.trial_figures(out_dir, analysis, params, title=f"trial {spec.trial_id}: "
-                                  f"{spec.amp_deg:g} deg at {spec.freq_hz:g} Hz")
+    figures = plots.trial_figures(
+        out_dir, analysis, params, title=f"trial {spec.trial_id}: {spec.amp_deg:g} deg at {spec.freq_hz:g} Hz"
+    )
     payload["figures"] = [p.name for p in figures]
     return payload
 
@@ -319,8 +386,13 @@ def log_checks(log, params: Params, logger_overruns: int | None = None) -> tuple
     """The log's doubts and its wheels' facts (host.trial_status.log_checks with the rig's wheel constants and the
     counting limit of the decoder the log names: none for the LS7366R counters)."""
     limit = WHEEL_DECODER_EDGES_PER_S[wheel_decoder_of(log)]
-    reasons, facts = trial_status.log_checks(log, params.wheel_counts_per_rev, params.wheel_diameter, logger_overruns,
-                                             max_counts_per_s=math.inf if limit is None else limit)
+    reasons, facts = trial_status.log_checks(
+        log,
+        params.wheel_counts_per_rev,
+        params.wheel_diameter,
+        logger_overruns,
+        max_counts_per_s=math.inf if limit is None else limit,
+    )
     facts["decode_mode"] = wheel_decoder_of(log)
     return reasons, facts
 
@@ -361,14 +433,19 @@ def compare_with_truth(analysis, truth: dict, run_edges: list, params: Params, w
         lo, hi = truth["stops_deg"]
         phi_deg = np.degrees(phi)
         margin = float(min(hi - phi_deg.max(), phi_deg.min() - lo))
-    return {"v_ss_m_s": v_true, "steady": steady.steady,
-            "velocity_error": (analysis.steady.v_ss_m_s - v_true) / v_true if v_true else math.nan,
-            "phi_amplitude_deg": math.degrees(phi_fit.amplitude_rad), "phi_offset_deg": math.degrees(phi_fit.offset_rad),
-            "phi_amplitude_error_deg": math.degrees(analysis.phi.amplitude_rad - phi_fit.amplitude_rad),
-            "stop_margin_deg": margin, "distance_m": travelled,
-            "path_max_error_m": float(error.max()) if error.size else math.nan,
-            "path_error_fraction": float(error.max()) / travelled if travelled > 0 else math.nan,
-            "run_start_s": t0}
+    return {
+        "v_ss_m_s": v_true,
+        "steady": steady.steady,
+        "velocity_error": (analysis.steady.v_ss_m_s - v_true) / v_true if v_true else math.nan,
+        "phi_amplitude_deg": math.degrees(phi_fit.amplitude_rad),
+        "phi_offset_deg": math.degrees(phi_fit.offset_rad),
+        "phi_amplitude_error_deg": math.degrees(analysis.phi.amplitude_rad - phi_fit.amplitude_rad),
+        "stop_margin_deg": margin,
+        "distance_m": travelled,
+        "path_max_error_m": float(error.max()) if error.size else math.nan,
+        "path_error_fraction": float(error.max()) / travelled if travelled > 0 else math.nan,
+        "run_start_s": t0,
+    }
 
 
 def judge_again(folder: str | Path, record: dict, params: Params) -> dict:

@@ -33,23 +33,23 @@ MARKS = {OK: "✓", DOUBTFUL: "?", FAILED: "✗"}
 CHECKS_VERSION = 3  # trial.json's status_checks: which version of these checks set its status
 
 LOGGER_MAX_EDGES_PER_S = WHEEL_DECODER_EDGES_PER_S["pcint_x4"]  # the pin-change decoder's, the default limit
-WHEEL_MAX_PLAUSIBLE_M_S = 5.0     # no wheel of a landfish rolls this fast (the plant's top is 1.7 m/s)
-RATE_SPAN_S = 0.02                # wheel rates over this span at least, so one odd time stamp cannot spike them
-JUMP_FACTOR = 2.0                 # a wheel's rate between two records above this times its local median ...
-JUMP_MARGIN_M_S = 0.5             # ... and above that median plus this: its counts jumped (corrupt): failed
-JUMP_HALF_WINDOW = 25             # records each side of the local median (a quarter second at 200 Hz)
+WHEEL_MAX_PLAUSIBLE_M_S = 5.0  # no wheel of a landfish rolls this fast (the plant's top is 1.7 m/s)
+RATE_SPAN_S = 0.02  # wheel rates over this span at least, so one odd time stamp cannot spike them
+JUMP_FACTOR = 2.0  # a wheel's rate between two records above this times its local median ...
+JUMP_MARGIN_M_S = 0.5  # ... and above that median plus this: its counts jumped (corrupt): failed
+JUMP_HALF_WINDOW = 25  # records each side of the local median (a quarter second at 200 Hz)
 RECORDS_LOST_FAIL_FRACTION = 0.05  # lost records above this share of the log: failed, not doubtful
 WHEEL_ERROR_FAIL_FRACTION = 0.005  # counts the wheel errors may have cost, above this share of the counts: failed
-WHEEL_ERROR_COUNTS = 2            # counts one illegal transition may have cost (4x decoding: a skipped state pair)
-JOINT_ERROR_FRACTION = 0.01       # joint samples with a read error, above this share of the run: doubtful
-PHI_AMPLITUDE_TOL_DEG = 3.0       # realized amplitude this far from the expected one (or 20 %, the larger) ...
+WHEEL_ERROR_COUNTS = 2  # counts one illegal transition may have cost (4x decoding: a skipped state pair)
+JOINT_ERROR_FRACTION = 0.01  # joint samples with a read error, above this share of the run: doubtful
+PHI_AMPLITUDE_TOL_DEG = 3.0  # realized amplitude this far from the expected one (or 20 %, the larger) ...
 PHI_AMPLITUDE_TOL_FRACTION = 0.2  # ... is doubtful: the joint's reading or the drive
-PHI_OFFSET_MAX_DEG = 4.0          # realized phi's offset from the calibrated zero beyond this: doubtful
-MODEL_SPEED_FACTOR = 3.0          # the measured-phi model's v_ss more than this factor off the odometry's: doubtful
-MODEL_SPEED_MIN_M_S = 0.01        # below this both are "at rest" and their ratio means nothing
-REAR_MISMATCH_FRACTION = 0.02     # rear wheel's path off the tail's (RMS) by this share of the distance: doubtful
-TRUTH_DOUBT_FRACTION = 0.02       # virtual rig: odometry v_ss this far from the plant's truth: doubtful ...
-TRUTH_FAIL_FRACTION = 0.10        # ... and this far: failed
+PHI_OFFSET_MAX_DEG = 4.0  # realized phi's offset from the calibrated zero beyond this: doubtful
+MODEL_SPEED_FACTOR = 3.0  # the measured-phi model's v_ss more than this factor off the odometry's: doubtful
+MODEL_SPEED_MIN_M_S = 0.01  # below this both are "at rest" and their ratio means nothing
+REAR_MISMATCH_FRACTION = 0.02  # rear wheel's path off the tail's (RMS) by this share of the distance: doubtful
+TRUTH_DOUBT_FRACTION = 0.02  # virtual rig: odometry v_ss this far from the plant's truth: doubtful ...
+TRUTH_FAIL_FRACTION = 0.10  # ... and this far: failed
 
 WHEELS = ("fl", "fr", "r")
 _WHEEL_ERROR_NAME = re.compile(r"illegal|overflow|invalid|err|bad|miss|skip", re.I)
@@ -71,8 +71,7 @@ class Reason:
 
     def as_dict(self) -> dict:
         """trial.json's form."""
-        return {"code": self.code, "severity": self.severity, "detail": self.detail, "value": self.value,
-                "limit": self.limit}
+        return {"code": self.code, "severity": self.severity, "detail": self.detail, "value": self.value, "limit": self.limit}
 
 
 def status_of(reasons) -> str:
@@ -91,8 +90,13 @@ def status_fields(reasons) -> dict:
     status_checks (this module's version)."""
     dicts = [r.as_dict() if isinstance(r, Reason) else dict(r) for r in reasons]
     status = status_of(dicts)
-    return {"status": status, "reason": "; ".join(r["detail"] for r in dicts) or None, "reasons": dicts,
-            "warnings": [r["detail"] for r in dicts if r["severity"] == DOUBTFUL], "status_checks": CHECKS_VERSION}
+    return {
+        "status": status,
+        "reason": "; ".join(r["detail"] for r in dicts) or None,
+        "reasons": dicts,
+        "warnings": [r["detail"] for r in dicts if r["severity"] == DOUBTFUL],
+        "status_checks": CHECKS_VERSION,
+    }
 
 
 def failure(code: str, detail: str) -> Reason:
@@ -101,6 +105,7 @@ def failure(code: str, detail: str) -> Reason:
 
 
 # --- the log ------------------------------------------------------------------------------------------------
+
 
 def _number(value) -> float | None:
     try:
@@ -173,8 +178,11 @@ def wheel_error_counts(log) -> dict[str, int]:
                 found[f"enc.{name}"] = int(np.count_nonzero(values))
     report = getattr(log, "report", None)
     for name in list(getattr(report, "__dict__", {})):
-        if _WHEEL_ERROR_NAME.search(name) and ("wheel" in name or "illegal" in name or "overflow" in name) \
-                and not _NOT_WHEEL.search(name):
+        if (
+            _WHEEL_ERROR_NAME.search(name)
+            and ("wheel" in name or "illegal" in name or "overflow" in name)
+            and not _NOT_WHEEL.search(name)
+        ):
             value = getattr(report, name)
             if isinstance(value, dict):
                 for key, sub in value.items():
@@ -218,8 +226,15 @@ def wheel_facts(log, counts_per_rev: float, diameter_m: float) -> dict:
     rate (counts/s) and speed (m/s), counts travelled, and the wheel errors found."""
     cpr = _number(log.header.cal.get("wheel_counts_per_rev")) or counts_per_rev
     diameter = _wheel_diameter_m(log, diameter_m)
-    facts = {"decode_mode": decode_mode(log), "counts_per_rev": cpr, "peak_counts_per_s": {}, "peak_speed_m_s": {},
-             "counts_travelled": {}, "count_jumps": {}, "errors": wheel_error_counts(log)}
+    facts = {
+        "decode_mode": decode_mode(log),
+        "counts_per_rev": cpr,
+        "peak_counts_per_s": {},
+        "peak_speed_m_s": {},
+        "counts_travelled": {},
+        "count_jumps": {},
+        "errors": wheel_error_counts(log),
+    }
     per_m = cpr / (math.pi * diameter) if cpr and diameter else None
     facts["error_total"] = int(sum(facts["errors"].values()))
     enc = log.streams.get("enc")
@@ -241,8 +256,9 @@ def wheel_facts(log, counts_per_rev: float, diameter_m: float) -> dict:
     return facts
 
 
-def log_checks(log, counts_per_rev: float, diameter_m: float, logger_overruns: int | None = None,
-               max_counts_per_s: float | None = None) -> tuple[list[Reason], dict]:
+def log_checks(
+    log, counts_per_rev: float, diameter_m: float, logger_overruns: int | None = None, max_counts_per_s: float | None = None
+) -> tuple[list[Reason], dict]:
     """The log's doubts (records lost, wheels beyond the logger's counting, wheel errors, joint read errors) and
     its wheel facts. max_counts_per_s: the logger's counting limit per wheel (default: the header's
     wheel_max_counts_per_s, else LOGGER_MAX_EDGES_PER_S)."""
@@ -255,9 +271,15 @@ def log_checks(log, counts_per_rev: float, diameter_m: float, logger_overruns: i
         stored = int(sum((getattr(report, "records", {}) or {}).values()))
         share = lost / max(1, stored + lost)
         severity = FAILED if share > RECORDS_LOST_FAIL_FRACTION else DOUBTFUL
-        reasons.append(Reason("records_lost", severity,
-                              f"the log is missing {lost:,} records ({100 * share:.1f} % of the log: the logger overran, "
-                              "or blocks were lost)", float(lost), RECORDS_LOST_FAIL_FRACTION))
+        reasons.append(
+            Reason(
+                "records_lost",
+                severity,
+                f"the log is missing {lost:,} records ({100 * share:.1f} % of the log: the logger overran, or blocks were lost)",
+                float(lost),
+                RECORDS_LOST_FAIL_FRACTION,
+            )
+        )
     facts = wheel_facts(log, counts_per_rev, diameter_m)
     limit = max_counts_per_s or _number(log.header.cal.get("wheel_max_counts_per_s")) or LOGGER_MAX_EDGES_PER_S
     rates, speeds = facts["peak_counts_per_s"], facts["peak_speed_m_s"]
@@ -265,32 +287,57 @@ def log_checks(log, counts_per_rev: float, diameter_m: float, logger_overruns: i
         fastest = max(rates, key=rates.get)
         rate, speed = rates[fastest], speeds[fastest]
         if math.isfinite(speed) and speed > WHEEL_MAX_PLAUSIBLE_M_S:
-            reasons.append(Reason("wheel_rate_impossible", FAILED,
-                                  f"wheel {fastest} counted {rate:,.0f} counts/s ({speed:.1f} m/s), faster than any "
-                                  f"landfish wheel rolls ({WHEEL_MAX_PLAUSIBLE_M_S:g} m/s): its counts are corrupt",
-                                  rate, WHEEL_MAX_PLAUSIBLE_M_S))
+            reasons.append(
+                Reason(
+                    "wheel_rate_impossible",
+                    FAILED,
+                    f"wheel {fastest} counted {rate:,.0f} counts/s ({speed:.1f} m/s), faster than any "
+                    f"landfish wheel rolls ({WHEEL_MAX_PLAUSIBLE_M_S:g} m/s): its counts are corrupt",
+                    rate,
+                    WHEEL_MAX_PLAUSIBLE_M_S,
+                )
+            )
         elif rate > limit:
-            reasons.append(Reason("wheels_over_capacity", DOUBTFUL,
-                                  f"the wheels reached {rate:,.0f} counts/s ({speed:.2f} m/s), above the {limit:,.0f} per "
-                                  "wheel the logger counts without loss: the odometry may fall short", rate, float(limit)))
+            reasons.append(
+                Reason(
+                    "wheels_over_capacity",
+                    DOUBTFUL,
+                    f"the wheels reached {rate:,.0f} counts/s ({speed:.2f} m/s), above the {limit:,.0f} per "
+                    "wheel the logger counts without loss: the odometry may fall short",
+                    rate,
+                    float(limit),
+                )
+            )
     jumped = {w: j for w, j in facts["count_jumps"].items() if j["n"]}
     if jumped:
         w = max(jumped, key=lambda k: jumped[k]["counts_per_s"])
         j, per_m = jumped[w], facts["counts_per_rev"] / (math.pi * _wheel_diameter_m(log, diameter_m))
-        reasons.append(Reason("wheel_count_jump", FAILED,
-                              f"wheel {w}'s counts leapt to {j['counts_per_s']:,.0f} counts/s "
-                              f"({j['counts_per_s'] / per_m:.2f} m/s) where its neighbours read "
-                              f"{j['median_counts_per_s'] / per_m:.2f} m/s ({sum(x['n'] for x in jumped.values())} such "
-                              f"intervals on {', '.join(sorted(jumped))}): its counts are corrupt",
-                              j["counts_per_s"], JUMP_FACTOR))
+        reasons.append(
+            Reason(
+                "wheel_count_jump",
+                FAILED,
+                f"wheel {w}'s counts leapt to {j['counts_per_s']:,.0f} counts/s "
+                f"({j['counts_per_s'] / per_m:.2f} m/s) where its neighbours read "
+                f"{j['median_counts_per_s'] / per_m:.2f} m/s ({sum(x['n'] for x in jumped.values())} such "
+                f"intervals on {', '.join(sorted(jumped))}): its counts are corrupt",
+                j["counts_per_s"],
+                JUMP_FACTOR,
+            )
+        )
     errors = facts["error_total"]
     if errors:
         travelled = max(1, sum(facts["counts_travelled"].values()))
         share = WHEEL_ERROR_COUNTS * errors / travelled
         where = ", ".join(f"{k} {v:,}" for k, v in facts["errors"].items() if v)
-        reasons.append(Reason("wheel_errors", FAILED if share > WHEEL_ERROR_FAIL_FRACTION else DOUBTFUL,
-                              f"the wheels outran their decoding: {errors:,} errors ({where}), up to "
-                              f"{100 * share:.2f} % of the counts", float(errors), WHEEL_ERROR_FAIL_FRACTION))
+        reasons.append(
+            Reason(
+                "wheel_errors",
+                FAILED if share > WHEEL_ERROR_FAIL_FRACTION else DOUBTFUL,
+                f"the wheels outran their decoding: {errors:,} errors ({where}), up to {100 * share:.2f} % of the counts",
+                float(errors),
+                WHEEL_ERROR_FAIL_FRACTION,
+            )
+        )
     enc = log.streams.get("enc")
     if enc is not None and len(enc):
         bad = np.zeros(len(enc), bool)
@@ -300,13 +347,21 @@ def log_checks(log, counts_per_rev: float, diameter_m: float, logger_overruns: i
         running = np.asarray(enc.bits["run"], bool) if "run" in enc.bits else np.ones(len(enc), bool)
         share = float(np.count_nonzero(bad & running)) / max(1, int(np.count_nonzero(running)))
         if share > JOINT_ERROR_FRACTION:
-            reasons.append(Reason("joint_read_errors", DOUBTFUL,
-                                  f"{100 * share:.1f} % of the joint's samples during the gait had a read error or a "
-                                  "weak magnet: phi is doubtful", share, JOINT_ERROR_FRACTION))
+            reasons.append(
+                Reason(
+                    "joint_read_errors",
+                    DOUBTFUL,
+                    f"{100 * share:.1f} % of the joint's samples during the gait had a read error or a "
+                    "weak magnet: phi is doubtful",
+                    share,
+                    JOINT_ERROR_FRACTION,
+                )
+            )
     return reasons, facts
 
 
 # --- the analysis -------------------------------------------------------------------------------------------
+
 
 def expected_amplitude_deg(record: dict) -> float | None:
     """The amplitude the tail should reach: the drive's announced reach when it is motor-limited, else the
@@ -329,36 +384,69 @@ def record_checks(record: dict) -> list[Reason]:
     if amp is not None and expected:
         tolerance = max(PHI_AMPLITUDE_TOL_DEG, PHI_AMPLITUDE_TOL_FRACTION * expected)
         if abs(amp - expected) > tolerance:
-            reasons.append(Reason("phi_amplitude_implausible", DOUBTFUL,
-                                  f"the joint read an amplitude of {amp:.1f} deg where the drive was to reach "
-                                  f"{expected:.1f} deg (more than {tolerance:.1f} deg off): the joint's reading or the "
-                                  "drive", amp - expected, tolerance))
+            reasons.append(
+                Reason(
+                    "phi_amplitude_implausible",
+                    DOUBTFUL,
+                    f"the joint read an amplitude of {amp:.1f} deg where the drive was to reach "
+                    f"{expected:.1f} deg (more than {tolerance:.1f} deg off): the joint's reading or the "
+                    "drive",
+                    amp - expected,
+                    tolerance,
+                )
+            )
     offset = _number(realized.get("offset_deg"))
     if offset is not None and abs(offset) > PHI_OFFSET_MAX_DEG:
-        reasons.append(Reason("phi_offset_implausible", DOUBTFUL,
-                              f"the realized phi is centred {offset:+.1f} deg from the calibrated zero (more than "
-                              f"{PHI_OFFSET_MAX_DEG:g}): the joint's zero or its reading", offset, PHI_OFFSET_MAX_DEG))
+        reasons.append(
+            Reason(
+                "phi_offset_implausible",
+                DOUBTFUL,
+                f"the realized phi is centred {offset:+.1f} deg from the calibrated zero (more than "
+                f"{PHI_OFFSET_MAX_DEG:g}): the joint's zero or its reading",
+                offset,
+                PHI_OFFSET_MAX_DEG,
+            )
+        )
     v = _number(record.get("v_ss_m_s"))
     model = _number(((record.get("model") or {}).get("measured_phi") or {}).get("v_ss_m_s"))
     if v is not None and model is not None and max(abs(v), abs(model)) > MODEL_SPEED_MIN_M_S:
         ratio = model / v if v else math.inf
         if not (1 / MODEL_SPEED_FACTOR <= ratio <= MODEL_SPEED_FACTOR):
-            reasons.append(Reason("model_speed_implausible", DOUBTFUL,
-                                  f"the model driven by the measured phi gives {model:.3f} m/s against the odometry's "
-                                  f"{v:.3f} m/s (more than {MODEL_SPEED_FACTOR:g} x apart): phi or the odometry is wrong",
-                                  ratio if math.isfinite(ratio) else None, MODEL_SPEED_FACTOR))
+            reasons.append(
+                Reason(
+                    "model_speed_implausible",
+                    DOUBTFUL,
+                    f"the model driven by the measured phi gives {model:.3f} m/s against the odometry's "
+                    f"{v:.3f} m/s (more than {MODEL_SPEED_FACTOR:g} x apart): phi or the odometry is wrong",
+                    ratio if math.isfinite(ratio) else None,
+                    MODEL_SPEED_FACTOR,
+                )
+            )
     mismatch, distance = _number(record.get("rear_wheel_mismatch_m")), _number(record.get("distance_m"))
     if mismatch is not None and distance and mismatch > REAR_MISMATCH_FRACTION * distance:
-        reasons.append(Reason("rear_wheel_disagrees", DOUBTFUL,
-                              f"the rear wheel's path is {1000 * mismatch:.0f} mm (RMS) off the tail's over "
-                              f"{distance:.2f} m: a wheel slipped or lost counts", mismatch / distance,
-                              REAR_MISMATCH_FRACTION))
+        reasons.append(
+            Reason(
+                "rear_wheel_disagrees",
+                DOUBTFUL,
+                f"the rear wheel's path is {1000 * mismatch:.0f} mm (RMS) off the tail's over "
+                f"{distance:.2f} m: a wheel slipped or lost counts",
+                mismatch / distance,
+                REAR_MISMATCH_FRACTION,
+            )
+        )
     truth = record.get("truth") or {}
     error, v_true = _number(truth.get("velocity_error")), _number(truth.get("v_ss_m_s"))
     if error is None and v is not None and v_true:
         error = v / v_true - 1
     if error is not None and abs(error) > TRUTH_DOUBT_FRACTION:
-        reasons.append(Reason("odometry_off_truth", FAILED if abs(error) > TRUTH_FAIL_FRACTION else DOUBTFUL,
-                              f"the odometry's v_ss is {100 * error:+.1f} % from the virtual plant's truth "
-                              f"({v_true if v_true is not None else math.nan:.3f} m/s)", error, TRUTH_DOUBT_FRACTION))
+        reasons.append(
+            Reason(
+                "odometry_off_truth",
+                FAILED if abs(error) > TRUTH_FAIL_FRACTION else DOUBTFUL,
+                f"the odometry's v_ss is {100 * error:+.1f} % from the virtual plant's truth "
+                f"({v_true if v_true is not None else math.nan:.3f} m/s)",
+                error,
+                TRUTH_DOUBT_FRACTION,
+            )
+        )
     return reasons

@@ -42,12 +42,16 @@ def firmware_variant(tmp_path_factory):
         if key not in built:
             out = tmp_path_factory.mktemp(f"variant-{env}")
             flags = " ".join(f"-D{name}={value}" for name, value in sorted(defines.items()))
-            environ = dict(os.environ, PLATFORMIO_BUILD_DIR=str(out), PLATFORMIO_BUILD_FLAGS=flags,
-                           PLATFORMIO_SETTING_ENABLE_TELEMETRY="No", PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL="36500",
-                           PLATFORMIO_DISABLE_PROGRESSBAR="true")
+            environ = dict(
+                os.environ,
+                PLATFORMIO_BUILD_DIR=str(out),
+                PLATFORMIO_BUILD_FLAGS=flags,
+                PLATFORMIO_SETTING_ENABLE_TELEMETRY="No",
+                PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL="36500",
+                PLATFORMIO_DISABLE_PROGRESSBAR="true",
+            )
             environ.setdefault("PLATFORMIO_CORE_DIR", str(root / ".pio-core"))
-            run = subprocess.run([str(pio), "run", "-e", env], cwd=root, env=environ, capture_output=True, text=True,
-                                 timeout=600)
+            run = subprocess.run([str(pio), "run", "-e", env], cwd=root, env=environ, capture_output=True, text=True, timeout=600)
             assert run.returncode == 0, f"building the {env} variant failed:\n{(run.stdout + run.stderr)[-4000:]}"
             built[key] = out / env / "firmware.elf"
         return built[key]
@@ -61,8 +65,9 @@ class Cli:
     root = Path(__file__).resolve().parents[1]
 
     def run(self, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "host.cli", *map(str, args)], cwd=self.root, capture_output=True,
-                              text=True, timeout=timeout)
+        return subprocess.run(
+            [sys.executable, "-m", "host.cli", *map(str, args)], cwd=self.root, capture_output=True, text=True, timeout=timeout
+        )
 
     def refused(self, *args: str, needle: str, code: int | None = None) -> str:
         """Run a command that must be refused: a non-zero exit (code, when given), one line on stderr holding

@@ -15,9 +15,11 @@ def test_a_drive_set_with_one_bad_pair_changes_nothing():
     with open_drive(None, "virtual", []) as session:
         client = session.client
         before = client.get()
-        for pairs, needle in (([("freq_hz", 1.0), ("bogus", 1.0)], "unknown drive parameter 'bogus'"),
-                              ([("freq_hz", 1.0), ("amp_deg", 90.0)], "outside"),
-                              ([("freq_hz", 1.0), ("freq_hz", 2.0)], "more than once")):
+        for pairs, needle in (
+            ([("freq_hz", 1.0), ("bogus", 1.0)], "unknown drive parameter 'bogus'"),
+            ([("freq_hz", 1.0), ("amp_deg", 90.0)], "outside"),
+            ([("freq_hz", 1.0), ("freq_hz", 2.0)], "more than once"),
+        ):
             with pytest.raises(DriveError, match=needle):
                 client.set_all(pairs)
             assert client.get() == before

@@ -28,8 +28,15 @@ def _model_trial(amp_deg=25.0, freq_hz=1.5, duration_s=45.0, rate_hz=200.0, ramp
     traj = simulate(PARAMS, SinePhi(math.radians(amp_deg), freq_hz, 0.0, ramp_s), duration_s, rate_hz)
     dist = wheel_distances(PARAMS, traj.t_s, traj.u_m_s, traj.theta_rad, traj.phi_rad, traj.x2_m, traj.y2_m)
     joint = np.round(traj.phi_rad / AS5600_RAD) * AS5600_RAD
-    data = TrialData(traj.t_s, encoder_counts(PARAMS, dist.front_left_m), encoder_counts(PARAMS, dist.front_right_m),
-                     joint, encoder_counts(PARAMS, dist.rear_m), amp_deg, freq_hz)
+    data = TrialData(
+        traj.t_s,
+        encoder_counts(PARAMS, dist.front_left_m),
+        encoder_counts(PARAMS, dist.front_right_m),
+        joint,
+        encoder_counts(PARAMS, dist.rear_m),
+        amp_deg,
+        freq_hz,
+    )
     return traj, data
 
 
@@ -122,12 +129,23 @@ def test_landfish_analyze_on_a_csv_recovers_the_model_velocity(trial, tmp_path):
     from host.tables import write_csv_columns
 
     traj, data = trial
-    csv_path = write_csv_columns(tmp_path / "trial.csv", {"t": data.t_s, "wheel_fl": data.wheel_fl_counts,
-                                                          "wheel_fr": data.wheel_fr_counts, "wheel_rear": data.wheel_rear_counts,
-                                                          "joint": data.joint_rad})
+    csv_path = write_csv_columns(
+        tmp_path / "trial.csv",
+        {
+            "t": data.t_s,
+            "wheel_fl": data.wheel_fl_counts,
+            "wheel_fr": data.wheel_fr_counts,
+            "wheel_rear": data.wheel_rear_counts,
+            "joint": data.joint_rad,
+        },
+    )
     landfish = Path(sys.executable).with_name("landfish")
-    result = subprocess.run([str(landfish), "analyze", str(csv_path), "--out", str(tmp_path / "out"), "--json"],
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [str(landfish), "analyze", str(csv_path), "--out", str(tmp_path / "out"), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     truth = steady_state_velocity(traj.t_s, traj.x_m, 1 / 1.5, (15, 35), traj.xdot_m_s)

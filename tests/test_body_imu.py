@@ -53,7 +53,7 @@ def test_a_steady_turn_reads_its_centripetal_acceleration_and_rate():
     radius = u / w
     assert w > 0 and radius == pytest.approx(-(PARAMS.l1 * math.cos(phi) + PARAMS.l2) / math.sin(phi))
     fx, fy, fz = out.head.specific_force_m_s2
-    assert (fx, fy, fz) == pytest.approx((0.0, u ** 2 / radius, G), abs=1e-12)  # toward the centre: +y, the left
+    assert (fx, fy, fz) == pytest.approx((0.0, u**2 / radius, G), abs=1e-12)  # toward the centre: +y, the left
     assert out.head.angular_rate_rad_s[2] == pytest.approx(u / radius)
     # The tail circles the same centre at the same rate: purely lateral, v2 w, for a centre over a no-slip wheel.
     v2 = tail_wheel_speed(u, phi, 0.0, P)
@@ -118,7 +118,7 @@ def test_the_equations_match_the_model_paths_second_differences(gait):
     h = traj.t_s[1] - traj.t_s[0]
 
     def second_difference(z):
-        return (z[2:] - 2 * z[1:-1] + z[:-2]) / h ** 2
+        return (z[2:] - 2 * z[1:-1] + z[:-2]) / h**2
 
     def in_frame(ax, ay, heading):
         c, s = np.cos(heading), np.sin(heading)
@@ -130,7 +130,7 @@ def test_the_equations_match_the_model_paths_second_differences(gait):
     # Central differences err by h^2/12 times the 4th derivative, at most max|a| (2 pi 3f)^2 over the gait's first
     # three harmonics (about 5e-5 m/s^2 here); round-off adds 4 eps |x| / h^2 (1e-9).
     for fd, exact in ((head_fd, head[inner]), (tail_fd, tail[inner])):
-        tol = np.abs(exact).max() * _harmonic_scale() * h ** 2 / 12 + 1e-8
+        tol = np.abs(exact).max() * _harmonic_scale() * h**2 / 12 + 1e-8
         assert np.abs(fd - exact).max() < tol
     assert np.abs(head).max() > 0.2 and np.abs(tail).max() > 0.2  # the check is not of zeros
 
@@ -145,13 +145,22 @@ def test_streamed_finite_differences_match_the_exact_derivatives(gait):
     steady = slice(3, None)  # from the third sample the backward differences are second order
     # They err by h^2/3 times the third derivative of u and phid: bounded by (udot, l2 phidd) times the harmonic
     # scale; about 1e-4 m/s^2 on the head, 1e-3 on the tail (measured: 6e-5 and 5e-5).
-    tol_head = np.abs(udot).max() * _harmonic_scale() * h ** 2 / 3
-    tol_tail = (np.abs(udot).max() + PARAMS.l2 * np.abs(phidd).max()) * _harmonic_scale() * h ** 2 / 3
+    tol_head = np.abs(udot).max() * _harmonic_scale() * h**2 / 3
+    tol_tail = (np.abs(udot).max() + PARAMS.l2 * np.abs(phidd).max()) * _harmonic_scale() * h**2 / 3
     assert np.abs(got_head[steady] - head[steady]).max() < tol_head
     assert np.abs(got_tail[steady] - tail[steady]).max() < tol_tail
     # Given the derivatives, the sample is exact.
-    given = BodyImus(PARAMS).sample(traj.t_s[500], traj.x_m[500], traj.y_m[500], traj.theta_rad[500], traj.u_m_s[500],
-                                    phi[500], phid[500], udot_m_s2=udot[500], phidd_rad_s2=phidd[500])
+    given = BodyImus(PARAMS).sample(
+        traj.t_s[500],
+        traj.x_m[500],
+        traj.y_m[500],
+        traj.theta_rad[500],
+        traj.u_m_s[500],
+        phi[500],
+        phid[500],
+        udot_m_s2=udot[500],
+        phidd_rad_s2=phidd[500],
+    )
     assert given.tail.specific_force_m_s2[:2] == pytest.approx(tuple(tail[500]), abs=1e-12)
 
 

@@ -37,8 +37,10 @@ def test_simulate_writes_the_trajectory_and_prints_json(tmp_path):
 
 def test_simulate_from_a_phi_csv(tmp_path):
     phi = tmp_path / "phi.csv"
-    phi.write_text("t,phi\n" + "".join(f"{i / 100},{0.4 * __import__('math').sin(2 * 3.141592653589793 * 2 * i / 100)}\n"
-                                       for i in range(0, 2001)))
+    phi.write_text(
+        "t,phi\n"
+        + "".join(f"{i / 100},{0.4 * __import__('math').sin(2 * 3.141592653589793 * 2 * i / 100)}\n" for i in range(0, 2001))
+    )
     out = tmp_path / "traj.csv"
     assert main(["simulate", "--phi-csv", str(phi), "--freq", "2", "--window", "5", "15", "--out", str(out)]) == 0
     assert out.exists()
@@ -53,7 +55,8 @@ def test_sweep_writes_the_papers_15_trials_and_heatmap(tmp_path):
         rows = list(reader)
     assert reader.fieldnames[:4] == ["freq_hz", "amp_deg", "v_ss_m_s", "steady"]
     assert [(float(r["freq_hz"]), float(r["amp_deg"])) for r in rows] == [
-        (f, a) for f in (1.0, 1.5, 2.0) for a in (15.0, 20.0, 25.0, 30.0, 35.0)]
+        (f, a) for f in (1.0, 1.5, 2.0) for a in (15.0, 20.0, 25.0, 30.0, 35.0)
+    ]
     speeds = {(float(r["freq_hz"]), float(r["amp_deg"])): float(r["v_ss_m_s"]) for r in rows}
     # faster with both frequency and amplitude, as the paper's Fig. 7a
     assert speeds[(2.0, 35.0)] > speeds[(1.5, 35.0)] > speeds[(1.0, 35.0)] > speeds[(1.0, 15.0)]
@@ -68,18 +71,21 @@ def test_params_json_lists_every_parameter():
     assert json.loads(result.stdout)["c1"] == 0.5
 
 
-@pytest.mark.parametrize("args, message", [
-    (["simulate", "--freq", "1", "--amp-deg", "20", "--set", "mass=3"], "unknown parameter 'mass'"),
-    (["simulate", "--freq", "1", "--amp-deg", "20", "--set", "m1=-2"], "'m1' in --set must be > 0"),
-    (["simulate", "--freq", "1", "--amp-deg", "20", "--set", "c1=fast"], "'fast' is not a number"),
-    (["sweep", "--freqs", ""], "empty grid"),
-    (["sweep", "--window", "15", "60"], "does not fit in a 45 s run"),
-    (["simulate", "--freq", "1", "--amp-deg", "20", "--duration", "20"], "does not fit in the run"),
-    (["simulate", "--freq", "1", "--amp-deg", "95"], "below 90 deg"),
-    (["simulate", "--freq", "1", "--amp-deg", "20", "--params", "/nonexistent/rig.toml"], "parameter file not found"),
-    (["sweep", "--freqs", "1,x"], "comma-separated numbers"),
-    (["simulate", "--amp-deg", "20"], "--freq"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["simulate", "--freq", "1", "--amp-deg", "20", "--set", "mass=3"], "unknown parameter 'mass'"),
+        (["simulate", "--freq", "1", "--amp-deg", "20", "--set", "m1=-2"], "'m1' in --set must be > 0"),
+        (["simulate", "--freq", "1", "--amp-deg", "20", "--set", "c1=fast"], "'fast' is not a number"),
+        (["sweep", "--freqs", ""], "empty grid"),
+        (["sweep", "--window", "15", "60"], "does not fit in a 45 s run"),
+        (["simulate", "--freq", "1", "--amp-deg", "20", "--duration", "20"], "does not fit in the run"),
+        (["simulate", "--freq", "1", "--amp-deg", "95"], "below 90 deg"),
+        (["simulate", "--freq", "1", "--amp-deg", "20", "--params", "/nonexistent/rig.toml"], "parameter file not found"),
+        (["sweep", "--freqs", "1,x"], "comma-separated numbers"),
+        (["simulate", "--amp-deg", "20"], "--freq"),
+    ],
+)
 def test_user_mistakes_give_one_line_and_a_nonzero_exit(tmp_path, args, message):
     out = tmp_path / "out.csv"
     result = run(args + ["--out", str(out)])

@@ -56,8 +56,10 @@ class FakeDrive:
                 if self.proto is None or not line.startswith(b"$"):
                     continue
                 seq = line[1:3].decode()
-                text = (f"{seq} ok id board=redboard_drive fw=9.9.9 proto={self.proto} build=other "
-                        "motor_counts_per_rev=3200 gear_motor_teeth=35 gear_tail_teeth=95")
+                text = (
+                    f"{seq} ok id board=redboard_drive fw=9.9.9 proto={self.proto} build=other "
+                    "motor_counts_per_rev=3200 gear_motor_teeth=35 gear_tail_teeth=95"
+                )
                 os.write(self.master, f"${text}*{crc16(text.encode()):04X}\n".encode())
 
     def close(self):
@@ -92,8 +94,7 @@ def test_silent_device_is_no_answer(fake_drive):
 
 
 def test_unknown_rig_setting_is_refused():
-    one_line_error(landfish("drive", "status", "--rig", "virtual", "--rig-set", "warp=9"),
-                   "unknown tail drive parameter")
+    one_line_error(landfish("drive", "status", "--rig", "virtual", "--rig-set", "warp=9"), "unknown tail drive parameter")
 
 
 @pytest.mark.emu
@@ -128,13 +129,19 @@ def identify_when_booted(client, tries: int = 5):
 
 @pytest.mark.emu
 def test_rig_up_landfish_serves_both_boards_until_interrupted():
-    proc = subprocess.Popen([LANDFISH, "rig", "up", "--board", "landfish", "--json", "--seconds", "120"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [LANDFISH, "rig", "up", "--board", "landfish", "--json", "--seconds", "120"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         ports = json.loads(proc.stdout.readline())
         assert ports["board"] == "landfish", proc.stderr.read() if proc.poll() is not None else ports
-        with SerialLine(ports["drive_port"], timeout_s=2.0) as drive_line, \
-                SerialLine(ports["logger_port"], baud=LOGGER_SPEC.baud, timeout_s=2.0) as logger_line:
+        with (
+            SerialLine(ports["drive_port"], timeout_s=2.0) as drive_line,
+            SerialLine(ports["logger_port"], baud=LOGGER_SPEC.baud, timeout_s=2.0) as logger_line,
+        ):
             assert identify_when_booted(DriveClient(drive_line)).board == "redboard_drive"
             assert identify_when_booted(LoggerClient(logger_line)).board == "mega_logger"
         proc.send_signal(signal.SIGINT)
@@ -153,8 +160,21 @@ def test_rig_up_refuses_an_unknown_setting():
 
 @pytest.mark.emu
 def test_landfish_load_moves_the_robot():
-    result = landfish("drive", "run", "--rig", "virtual", "--rig-set", "load=landfish", "--freq", "1.5",
-                      "--amp-deg", "25", "--duration", "4", "--json")
+    result = landfish(
+        "drive",
+        "run",
+        "--rig",
+        "virtual",
+        "--rig-set",
+        "load=landfish",
+        "--freq",
+        "1.5",
+        "--amp-deg",
+        "25",
+        "--duration",
+        "4",
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["truth"]["x_m"] > 0.2  # the tail's wave pushed the emulated robot forward

@@ -38,9 +38,26 @@ def test_info_json_keys():
     result = landfish("logs", "info", GOLDEN, "--json")
     assert result.returncode == 0, result.stderr
     info = json.loads(result.stdout)
-    assert {"file", "header", "duration_s", "samples", "streams", "events", "checksum", "checksum_ok", "file_crc32",
-            "has_trailer", "skipped_bytes", "bad_blocks", "seq_gaps", "missing_blocks", "dropped_records",
-            "torn_tail_bytes", "clean", "report"} <= set(info)
+    assert {
+        "file",
+        "header",
+        "duration_s",
+        "samples",
+        "streams",
+        "events",
+        "checksum",
+        "checksum_ok",
+        "file_crc32",
+        "has_trailer",
+        "skipped_bytes",
+        "bad_blocks",
+        "seq_gaps",
+        "missing_blocks",
+        "dropped_records",
+        "torn_tail_bytes",
+        "clean",
+        "report",
+    } <= set(info)
     assert info["checksum"] == "ok" and info["checksum_ok"] is True and info["clean"] is True
     assert info["samples"] == {"enc": 57, "imu_head": 29, "imu_tail": 29, "event": 4}
     assert info["duration_s"] == pytest.approx(0.295)
@@ -78,20 +95,23 @@ def test_a_damaged_log_is_read_and_strict_refuses_it(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("content, needle", [
-    (None, "No such file or directory"),
-    (b"", "no valid block"),
-    (b"\x00" * 5000, "no valid block"),
-    ("corrupt-header", "header block 2 of 6 is missing or corrupt"),
-    ("data-only", "no header block"),
-])
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        (None, "No such file or directory"),
+        (b"", "no valid block"),
+        (b"\x00" * 5000, "no valid block"),
+        ("corrupt-header", "header block 2 of 6 is missing or corrupt"),
+        ("data-only", "no header block"),
+    ],
+)
 def test_missing_or_unreadable_files_are_one_line(tmp_path, content, needle):
     path = tmp_path / "log.bin"
     golden = GOLDEN.read_bytes()
     if content == "corrupt-header":
         content = golden[:600] + b"\xff" + golden[601:]
     elif content == "data-only":
-        content = golden[6 * 512:]
+        content = golden[6 * 512 :]
     if content is not None:
         path.write_bytes(content)
     for args in (["logs", "info", path, "--json"], ["logs", "parse", path, "--out", tmp_path / "out.csv"]):
@@ -99,11 +119,13 @@ def test_missing_or_unreadable_files_are_one_line(tmp_path, content, needle):
     assert not (tmp_path / "out.csv").exists()
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--out", "out.txt"], "--out must end in .csv or .parquet"),
-    (["--out", "out.csv", "--stream", "gps"], "no stream 'gps' (it has: enc, imu_head, imu_tail, event)"),
-    ([], "--out"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--out", "out.txt"], "--out must end in .csv or .parquet"),
+        (["--out", "out.csv", "--stream", "gps"], "no stream 'gps' (it has: enc, imu_head, imu_tail, event)"),
+        ([], "--out"),
+    ],
+)
 def test_parse_usage_mistakes_are_one_line(tmp_path, args, needle):
-    one_line_error(landfish("logs", "parse", GOLDEN, *[tmp_path / a if a.startswith("out") else a for a in args]),
-                   needle)
+    one_line_error(landfish("logs", "parse", GOLDEN, *[tmp_path / a if a.startswith("out") else a for a in args]), needle)

@@ -27,8 +27,9 @@ def test_four_methods_agree_to_1e12_at_random_states():
 def test_the_comparison_detects_a_wrong_equation():
     # A tail inertia 1 % off in one method must show up far above the tolerance.
     systems = compare.derive_all()
-    wrong = dataclasses.replace(systems["lagrange_multipliers"],
-                                equations=[eq.subs(I2, 1.01 * I2) for eq in systems["lagrange_multipliers"].equations])
+    wrong = dataclasses.replace(
+        systems["lagrange_multipliers"], equations=[eq.subs(I2, 1.01 * I2) for eq in systems["lagrange_multipliers"].equations]
+    )
     point = compare.random_points(1, 3)[0]
     with mpmath.workdps(40):
         args = tuple(mpmath.mpf(v) for v in point)
@@ -63,8 +64,13 @@ def test_hand_derived_numpy_rhs_matches_the_generated_one(params):
     rng = np.random.default_rng(5)
     p = params.replace(mu_k=0.05, eps_v=0.05, k1=0.7, Cd2=0.01)
     for _ in range(500):
-        th, u, ph, phd, phdd = (rng.uniform(-3, 3), rng.uniform(-2, 2), rng.uniform(-1.3, 1.3),
-                                rng.uniform(-8, 8), rng.uniform(-80, 80))
+        th, u, ph, phd, phdd = (
+            rng.uniform(-3, 3),
+            rng.uniform(-2, 2),
+            rng.uniform(-1.3, 1.3),
+            rng.uniform(-8, 8),
+            rng.uniform(-80, 80),
+        )
         ours = rhs.imposed_accel(th, u, ph, phd, phdd, p.model_vector())[0]
         assert imposed_udot(th, u, ph, phd, phdd, p) == pytest.approx(ours, rel=1e-10, abs=1e-12)
 
@@ -72,7 +78,8 @@ def test_hand_derived_numpy_rhs_matches_the_generated_one(params):
 def test_heading_rate_is_the_constraint(params):
     p = params.model_vector()
     assert rhs.heading_rate(0.3, 0.2, 1.1, p) == pytest.approx(
-        (-0.3 * math.sin(0.2) - params.l2 * 1.1) / (params.l1 * math.cos(0.2) + params.l2))
+        (-0.3 * math.sin(0.2) - params.l2 * 1.1) / (params.l1 * math.cos(0.2) + params.l2)
+    )
 
 
 def test_derive_check_command_reports_pass(capsys):

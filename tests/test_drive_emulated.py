@@ -24,8 +24,19 @@ def landfish(*args):
 
 
 def test_calibration_with_asymmetric_stops_finds_their_centre():
-    result = landfish("drive", "calibrate", "--rig", "virtual", "--rig-set", "stop_pos_deg=41",
-                      "--rig-set", "stop_neg_deg=-37", "--rig-set", "start_phi_deg=-20", "--json")
+    result = landfish(
+        "drive",
+        "calibrate",
+        "--rig",
+        "virtual",
+        "--rig-set",
+        "stop_pos_deg=41",
+        "--rig-set",
+        "stop_neg_deg=-37",
+        "--rig-set",
+        "start_phi_deg=-20",
+        "--json",
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["status"]["state"] == "READY"
@@ -36,14 +47,17 @@ def test_calibration_with_asymmetric_stops_finds_their_centre():
     assert abs(report["status"]["phi_deg"]) <= 0.5  # and the firmware calls that zero
 
 
-@pytest.mark.parametrize("rig_sets, fault", [
-    (["encoder_disconnected=true"], "ENCODER_DISCONNECTED"),
-    (["encoder_disconnected=true", "start_phi_deg=40"], "ENCODER_DISCONNECTED"),  # resting on the + stop
-    (["motor_seized=true"], "MOTOR_SEIZED"),
-    (["stop_pos_deg=175", "stop_neg_deg=-40"], "STOP_NOT_FOUND_POS"),
-    (["stop_pos_deg=40", "stop_neg_deg=-175"], "STOP_NOT_FOUND_NEG"),
-    (["stop_pos_deg=10", "stop_neg_deg=-10"], "SPAN_TOO_SMALL"),
-])
+@pytest.mark.parametrize(
+    "rig_sets, fault",
+    [
+        (["encoder_disconnected=true"], "ENCODER_DISCONNECTED"),
+        (["encoder_disconnected=true", "start_phi_deg=40"], "ENCODER_DISCONNECTED"),  # resting on the + stop
+        (["motor_seized=true"], "MOTOR_SEIZED"),
+        (["stop_pos_deg=175", "stop_neg_deg=-40"], "STOP_NOT_FOUND_POS"),
+        (["stop_pos_deg=40", "stop_neg_deg=-175"], "STOP_NOT_FOUND_NEG"),
+        (["stop_pos_deg=10", "stop_neg_deg=-10"], "SPAN_TOO_SMALL"),
+    ],
+)
 def test_calibration_faults_have_their_own_code_and_leave_the_motor_off(rig_sets, fault):
     with open_drive(None, "virtual", rig_sets) as session:
         with pytest.raises(DriveError) as excinfo:
@@ -56,8 +70,7 @@ def test_calibration_faults_have_their_own_code_and_leave_the_motor_off(rig_sets
 
 
 def test_run_tracks_the_sine_within_one_degree_rms():
-    result = landfish("drive", "run", "--rig", "virtual", "--freq", "1.5", "--amp-deg", "25", "--duration", "10",
-                      "--json")
+    result = landfish("drive", "run", "--rig", "virtual", "--freq", "1.5", "--amp-deg", "25", "--duration", "10", "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["steady_samples"] > 500
@@ -100,9 +113,13 @@ def test_refused_inputs_change_nothing():
         client.request("set", "freq_hz", before["freq_hz"])
         # Garbage and an overlong line, sent raw: each gets its error, nothing changes.
         line = client.line
-        for raw, error in ((b"\x01\x02garbage\xff", "BAD_CHAR"), (b"x" * 200, "TOO_LONG"),
-                           (b"set amp_deg 99", "OUT_OF_RANGE"), (b"fly", "UNKNOWN_COMMAND"),
-                           (b"$07 status*0000", "BAD_CRC")):
+        for raw, error in (
+            (b"\x01\x02garbage\xff", "BAD_CHAR"),
+            (b"x" * 200, "TOO_LONG"),
+            (b"set amp_deg 99", "OUT_OF_RANGE"),
+            (b"fly", "UNKNOWN_COMMAND"),
+            (b"$07 status*0000", "BAD_CRC"),
+        ):
             line.write_line(raw)
             reply = None
             for _ in range(50):

@@ -101,15 +101,53 @@ def test_the_slower_direction_sets_the_top_speed():
 
 def test_drive_run_reports_the_motor_limit_before_and_the_amplitude_and_lag_after():
     env = dict(os.environ)
-    result = subprocess.run([LANDFISH, "drive", "run", "--rig", "virtual", "--rig-set", "load=landfish", "--freq", "2",
-                             "--amp-deg", "35", "--duration", "6"], capture_output=True, text=True, timeout=600, env=env)
+    result = subprocess.run(
+        [
+            LANDFISH,
+            "drive",
+            "run",
+            "--rig",
+            "virtual",
+            "--rig-set",
+            "load=landfish",
+            "--freq",
+            "2",
+            "--amp-deg",
+            "35",
+            "--duration",
+            "6",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     assert "motor-limited" in lines[0] and "the run reaches" in lines[0]  # before the run
     assert "phase lag" in lines[-1] and "amplitude" in lines[-1]
-    result = subprocess.run([LANDFISH, "drive", "run", "--rig", "virtual", "--rig-set", "load=landfish", "--freq", "1",
-                             "--amp-deg", "20", "--duration", "6", "--json"], capture_output=True, text=True,
-                            timeout=600, env=env)
+    result = subprocess.run(
+        [
+            LANDFISH,
+            "drive",
+            "run",
+            "--rig",
+            "virtual",
+            "--rig-set",
+            "load=landfish",
+            "--freq",
+            "1",
+            "--amp-deg",
+            "20",
+            "--duration",
+            "6",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["motor_limit"]["limited"] is False and report["motor_limit"]["reach_amp_deg"] == 20.0

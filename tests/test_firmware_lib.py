@@ -22,8 +22,15 @@ LIB = ROOT / "firmware" / "lib"
 PROTO = LIB / "proto"
 TESTS = ROOT / "firmware" / "tests"
 # Portable libraries (no Arduino, no avr headers) and the AVR they are compile-checked for.
-LIBRARIES = {"core": "atmega328p", "params": "atmega328p", "drive_app": "atmega328p", "storage": "atmega2560",
-             "logfmt": "atmega2560", "sensors": "atmega2560", "logger_app": "atmega2560"}
+LIBRARIES = {
+    "core": "atmega328p",
+    "params": "atmega328p",
+    "drive_app": "atmega328p",
+    "storage": "atmega2560",
+    "logfmt": "atmega2560",
+    "sensors": "atmega2560",
+    "logger_app": "atmega2560",
+}
 # Libraries built against the logger's protocol (proto_defs.h picks proto_defs_logger.h); their suites run in
 # `pio test -e native_logger_offline`.
 LOGGER_SPEC = {"logger_app"}
@@ -90,8 +97,11 @@ def _pio_env():
     """The environment `make` gives PlatformIO: its packages in the repo, no telemetry, no update checks."""
     env = dict(os.environ)
     env.setdefault("PLATFORMIO_CORE_DIR", str(ROOT / ".pio-core"))
-    env.update(PLATFORMIO_SETTING_ENABLE_TELEMETRY="No", PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL="36500",
-               PLATFORMIO_DISABLE_PROGRESSBAR="true")
+    env.update(
+        PLATFORMIO_SETTING_ENABLE_TELEMETRY="No",
+        PLATFORMIO_SETTING_CHECK_PLATFORMIO_INTERVAL="36500",
+        PLATFORMIO_DISABLE_PROGRESSBAR="true",
+    )
     return env
 
 
@@ -155,8 +165,18 @@ def test_parameter_table_keeps_its_table_out_of_sram(tmp_path):
     _need("avr-objdump")
     for mcu, spec in _avr_builds("params"):
         obj = tmp_path / f"param_table_{mcu}.o"
-        build = _run(["avr-g++", f"-mmcu={mcu}", *AVR_FLAGS, *spec, *_include_flags(),
-                      str(LIB / "params" / "param_table.cpp"), "-o", str(obj)])
+        build = _run(
+            [
+                "avr-g++",
+                f"-mmcu={mcu}",
+                *AVR_FLAGS,
+                *spec,
+                *_include_flags(),
+                str(LIB / "params" / "param_table.cpp"),
+                "-o",
+                str(obj),
+            ]
+        )
         assert build.returncode == 0, build.stderr
         assert _sram_bytes(obj) < 128
 
@@ -173,9 +193,24 @@ def test_fixed_point_multiplies_are_exact_on_the_avr(tmp_path):
     _need("avr-g++")
     fixtures = ROOT / "tests" / "emu_fixtures"
     elf = tmp_path / "fixed_point_check.elf"
-    build = _run(["avr-g++", "-mmcu=atmega328p", "-DF_CPU=16000000UL", "-Os", "-std=gnu++11", "-Wall", "-Wextra", "-Werror",
-                  f"-I{fixtures}", f"-I{LIB / 'core'}", str(fixtures / "fixed_point_check.cpp"),
-                  str(LIB / "core" / "fixed_point.cpp"), "-o", str(elf)])
+    build = _run(
+        [
+            "avr-g++",
+            "-mmcu=atmega328p",
+            "-DF_CPU=16000000UL",
+            "-Os",
+            "-std=gnu++11",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            f"-I{fixtures}",
+            f"-I{LIB / 'core'}",
+            str(fixtures / "fixed_point_check.cpp"),
+            str(LIB / "core" / "fixed_point.cpp"),
+            "-o",
+            str(elf),
+        ]
+    )
     assert build.returncode == 0, build.stderr
     out = b""
     with Chip("atmega328p", 16_000_000, elf) as chip:

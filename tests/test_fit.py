@@ -28,11 +28,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tools.logfmt_tool import sample_logs  # noqa: E402
 
 LANDFISH = str(Path(sys.executable).with_name("landfish"))
-TRUTH = load_params().replace(c1=0.5, c2=0.15)   # the synthetic plant: neither the reference rig's 0.4 nor 0.2
+TRUTH = load_params().replace(c1=0.5, c2=0.15)  # the synthetic plant: neither the reference rig's 0.4 nor 0.2
 DURATION_S, WINDOW_S = 24.0, (8.0, 22.0)
 FREQS, AMPS = (1.0, 1.5, 2.0), (15.0, 20.0, 25.0, 35.0)
-U0_M_S = 0.012          # the robot still rolls at the RUN edge (after the calibration sweep)
-PRE_S = 0.4             # logged before the RUN edge
+U0_M_S = 0.012  # the robot still rolls at the RUN edge (after the calibration sweep)
+PRE_S = 0.4  # logged before the RUN edge
 TICK_US = 5000
 JOINT_ZERO_RAW = 2048
 
@@ -69,17 +69,29 @@ class DrivenPhi:
         return phi, phid, phidd
 
 
-def _log_script(trial_id: str, freq: float, amp: float, duration_s: float = DURATION_S,
-                glitch: bool = False) -> tuple[str, float]:
+def _log_script(
+    trial_id: str, freq: float, amp: float, duration_s: float = DURATION_S, glitch: bool = False
+) -> tuple[str, float]:
     """A native log of the model (TRUTH) driven by DrivenPhi from U0_M_S (still rolling before the RUN edge), and
     the head's mean speed over the window. glitch: the joint reads 10 deg off in one sample a second (bad reads)."""
     traj = simulate(TRUTH, DrivenPhi(math.radians(amp), freq), duration_s, rate_hz=200.0, u0_m_s=U0_M_S)
     dist = wheel_distances(TRUTH, traj.t_s, traj.u_m_s, traj.theta_rad, traj.phi_rad, traj.x2_m, traj.y2_m)
     n_pre = round(PRE_S * 200)
-    lines = ["log_id 0x00f17001", "board mega_logger", "fw 0.1.0", "build fit-test", "rtc 2026 12 22 15 0 0 1",
-             "t0_us 1000", "rate_hz 200", "imu_decimation 2", f"cal joint_zero_raw {JOINT_ZERO_RAW}",
-             f"cal wheel_counts_per_rev {TRUTH.wheel_counts_per_rev}",
-             f"meta trial_id={trial_id}", f"meta amp_deg={amp:g}", f"meta freq_hz={freq:g}"]
+    lines = [
+        "log_id 0x00f17001",
+        "board mega_logger",
+        "fw 0.1.0",
+        "build fit-test",
+        "rtc 2026 12 22 15 0 0 1",
+        "t0_us 1000",
+        "rate_hz 200",
+        "imu_decimation 2",
+        f"cal joint_zero_raw {JOINT_ZERO_RAW}",
+        f"cal wheel_counts_per_rev {TRUTH.wheel_counts_per_rev}",
+        f"meta trial_id={trial_id}",
+        f"meta amp_deg={amp:g}",
+        f"meta freq_hz={freq:g}",
+    ]
     before = -U0_M_S * (np.arange(n_pre, 0, -1) / 200.0)  # rolled at U0 up to the edge
     wheels = [np.concatenate([before, d]) for d in (dist.front_left_m, dist.front_right_m, dist.rear_m)]
     counts = [encoder_counts(TRUTH, w) for w in wheels]
@@ -106,12 +118,19 @@ class LogRig:
         if spec.trial_id in self.fail:
             result = dict(fields, status="failed", reason="closing the log: no answer from the logger")
         else:
-            script, v_ss = _log_script(spec.trial_id, spec.freq_hz, spec.amp_deg, spec.duration_s,
-                                       spec.trial_id in self.glitch)
+            script, v_ss = _log_script(spec.trial_id, spec.freq_hz, spec.amp_deg, spec.duration_s, spec.trial_id in self.glitch)
             sample_logs.write(self.tool, script, folder / "LOG00001.BIN")
-            result = dict(fields, status="ok", reason=None, v_ss_m_s=v_ss, steady=spec.trial_id not in self.unsteady,
-                          steady_state={"reason": "halves differ by 6.0 % (limit 5 %)"}, window_s=list(self.window_s),
-                          log="LOG00001.BIN", warnings=["the log is missing 12 records"] if spec.trial_id in self.warn else [])
+            result = dict(
+                fields,
+                status="ok",
+                reason=None,
+                v_ss_m_s=v_ss,
+                steady=spec.trial_id not in self.unsteady,
+                steady_state={"reason": "halves differ by 6.0 % (limit 5 %)"},
+                window_s=list(self.window_s),
+                log="LOG00001.BIN",
+                warnings=["the log is missing 12 records"] if spec.trial_id in self.warn else [],
+            )
         write_json(folder / "trial.json", result)
         return result
 
@@ -124,9 +143,14 @@ def study(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("fit")
     tool = sample_logs.build(root)
     out = root / "study"
-    run_study(study_specs(FREQS, AMPS, DURATION_S), out, LogRig(tool, fail={"f2_a20"}, warn={"f1.5_a20"},
-                                                               unsteady={"f1_a20"}),
-              rig={"rig": "virtual"}, params=TRUTH, progress=False)
+    run_study(
+        study_specs(FREQS, AMPS, DURATION_S),
+        out,
+        LogRig(tool, fail={"f2_a20"}, warn={"f1.5_a20"}, unsteady={"f1_a20"}),
+        rig={"rig": "virtual"},
+        params=TRUTH,
+        progress=False,
+    )
     return out
 
 
@@ -136,14 +160,17 @@ def test_the_measured_phi_fit_recovers_c1_and_c2_and_says_what_it_left_out(study
     assert fit.result.values["c2"] == pytest.approx(TRUTH.c2, rel=0.02)
     assert len(fit.result.trials) == 9
     # the study judges the runner's warning a doubt (host/trial_status.py): f1.5_a20 is doubtful, not ok
-    assert {(x.trial_id, x.rule) for x in fit.left_out} == {("f2_a20", "status"), ("f1.5_a20", "status"),
-                                                           ("f1_a20", "not steady")}
+    assert {(x.trial_id, x.rule) for x in fit.left_out} == {
+        ("f2_a20", "status"),
+        ("f1.5_a20", "status"),
+        ("f1_a20", "not steady"),
+    }
     reasons = {x.trial_id: x.reason for x in fit.left_out}
     assert "no answer from the logger" in reasons["f2_a20"]
     assert reasons["f1.5_a20"].startswith("doubtful: ") and "missing 12 records" in reasons["f1.5_a20"]
     assert "halves differ" in reasons["f1_a20"]
     assert fit.plant == {"mu_k": TRUTH.mu_k, "c1": TRUTH.c1, "c2": TRUTH.c2, "Cd1": TRUTH.Cd1, "Cd2": TRUTH.Cd2}
-    assert fit.result.correlation[0, 1] < -0.99      # the mean speeds see c1 and c2 nearly as one
+    assert fit.result.correlation[0, 1] < -0.99  # the mean speeds see c1 and c2 nearly as one
     trial = fit.result.trials[0]
     assert trial.u0_m_s == pytest.approx(U0_M_S, rel=0.02)  # the speed at the RUN edge, from the wheels before it
     assert math.degrees(trial.phi.rms_residual_rad) < 0.05  # the smoothed phi follows the quantized joint
@@ -151,8 +178,12 @@ def test_the_measured_phi_fit_recovers_c1_and_c2_and_says_what_it_left_out(study
 
 def test_a_joint_reading_the_smoothed_phi_cannot_follow_leaves_its_trial_out(tmp_path):
     out = tmp_path / "study"
-    run_study(study_specs((2.0,), (25.0,), 10.0), out, LogRig(sample_logs.build(tmp_path), glitch={"f2_a25"},
-                                                             window_s=(3.0, 9.0)), progress=False)
+    run_study(
+        study_specs((2.0,), (25.0,), 10.0),
+        out,
+        LogRig(sample_logs.build(tmp_path), glitch={"f2_a25"}, window_s=(3.0, 9.0)),
+        progress=False,
+    )
     trials, left = study_fit_trials(out, load_params())
     assert trials == [] and [(x.trial_id, x.rule) for x in left] == [("f2_a25", "phi")]
     assert "deg RMS" in left[0].reason and "stop contact" in left[0].reason
@@ -197,8 +228,13 @@ def test_head_speed_reads_the_mean_and_the_oscillation():
 def test_the_speed_oscillation_separates_c1_from_c2_only_where_it_is_known_far_better_than_the_mean():
     # The finding of docs/study.md, on a corner grid: the mean speeds see c1 and c2 nearly as one; the speed's
     # oscillation within a period known as well as the mean tells them apart no better, known 100x better it does.
-    trials = [FitTrial(f"f{f:g}_a{a:g}", f, a, SinePhi(math.radians(a), f, 0.0, 1.0), 0.0, WINDOW_S,
-                       HeadSpeed(1.0, 0.0, 0.0, int(14 * f))) for f in (1.0, 2.0) for a in (15.0, 35.0)]
+    trials = [
+        FitTrial(
+            f"f{f:g}_a{a:g}", f, a, SinePhi(math.radians(a), f, 0.0, 1.0), 0.0, WINDOW_S, HeadSpeed(1.0, 0.0, 0.0, int(14 * f))
+        )
+        for f in (1.0, 2.0)
+        for a in (15.0, 35.0)
+    ]
     found = identifiability(load_params(), trials, ("c1", "c2"), sigma_mean=1e-4, sigma_oscillation=1e-4)
     assert found.correlation_mean[0, 1] < -0.999 and found.correlation_with_oscillation[0, 1] < -0.999
     assert found.condition_mean > 100
@@ -247,8 +283,14 @@ def test_landfish_fit_errors_are_one_line(study, tmp_path):
     code, err = run(study, "--phi", "guessed")
     assert code == 2 and "invalid choice" in err
     empty = tmp_path / "empty"
-    run_study(study_specs((1.0,), (15.0,), DURATION_S), empty,
-              lambda spec, folder: write_json(folder / "trial.json", dict(spec_dict(spec), status="failed", reason="x"))
-              or read_json(folder / "trial.json"), progress=False)
+    run_study(
+        study_specs((1.0,), (15.0,), DURATION_S),
+        empty,
+        lambda spec, folder: (
+            write_json(folder / "trial.json", dict(spec_dict(spec), status="failed", reason="x"))
+            or read_json(folder / "trial.json")
+        ),
+        progress=False,
+    )
     code, err = run(empty)
     assert code == 1 and err.count("\n") == 0 and "no trial the fit can use (f1_a15: status)" in err

@@ -19,8 +19,14 @@ from tools import fuzz, fuzz_seeds  # noqa: E402
 
 RUNS = 1000  # per target: 1 to 4 s each under the sanitizers ...
 RUNS_SLOW = {"logger_card": 300}  # ... but a whole logger session per input
-REPORTS = ("ERROR: AddressSanitizer", "ERROR: LeakSanitizer", "runtime error:", "FUZZ_CHECK failed",
-           "ERROR: libFuzzer", "deadly signal")
+REPORTS = (
+    "ERROR: AddressSanitizer",
+    "ERROR: LeakSanitizer",
+    "runtime error:",
+    "FUZZ_CHECK failed",
+    "ERROR: libFuzzer",
+    "deadly signal",
+)
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +68,13 @@ def test_fuzzes_briefly_without_a_finding(executables, name, tmp_path):
 
 
 def test_parse_log_reads_figures_and_crashes():
-    log = ("#2\tINITED cov: 10 ft: 11 corp: 1/1b exec/s: 0 rss: 30Mb\n"
-           "#4096\tpulse  cov: 40 ft: 90 corp: 9/99b lim: 4 exec/s: 2048 rss: 31Mb\n"
-           "==1== ERROR: AddressSanitizer: heap-buffer-overflow\n"
-           "artifact_prefix='x/'; Test unit written to x/crash-0123abcd\n"
-           "stat::number_of_executed_units: 4100\nstat::average_exec_per_sec:     2050\n")
+    log = (
+        "#2\tINITED cov: 10 ft: 11 corp: 1/1b exec/s: 0 rss: 30Mb\n"
+        "#4096\tpulse  cov: 40 ft: 90 corp: 9/99b lim: 4 exec/s: 2048 rss: 31Mb\n"
+        "==1== ERROR: AddressSanitizer: heap-buffer-overflow\n"
+        "artifact_prefix='x/'; Test unit written to x/crash-0123abcd\n"
+        "stat::number_of_executed_units: 4100\nstat::average_exec_per_sec:     2050\n"
+    )
     r = fuzz.parse_log("t", 1, log)
     assert (r.executions, r.exec_per_s, r.cov, r.ft, r.corpus_units) == (4100, 2050, 40, 90, 9)
     assert r.crashes == [Path("x/crash-0123abcd")]

@@ -54,10 +54,9 @@ def test_off_means_zero():
 def test_the_heading_walk_has_variance_sigma_squared_t_whatever_the_step(step_s):
     sigma, total_s, seeds = 0.03, 4.0, 20000
     times = np.r_[np.arange(0.0, total_s, step_s), total_s]
-    ends = np.array([sum(_kicks(GroundPerturbations(seed, heading_rate_sigma_rad_s=sigma), times))
-                     for seed in range(seeds)])
+    ends = np.array([sum(_kicks(GroundPerturbations(seed, heading_rate_sigma_rad_s=sigma), times)) for seed in range(seeds)])
     # The sample variance of 20,000 normals has a relative standard error of sqrt(2 / 20000) = 1 %.
-    assert ends.var() == pytest.approx(sigma ** 2 * total_s, rel=0.04)
+    assert ends.var() == pytest.approx(sigma**2 * total_s, rel=0.04)
     assert abs(ends.mean()) < 4 * sigma * math.sqrt(total_s / seeds)
 
 
@@ -94,13 +93,17 @@ def _veering_run(ground, duration_s=40.0, segment_s=0.25, amp_deg=25.0, freq_hz=
 
 def _lateral_rms(path, window_s=(15.0, 35.0)):
     det = detrend(path[:, 0], path[:, 1], path[:, 2], path[:, 3], path[:, 4], window_s)
-    return float(np.sqrt(np.mean(det.y_m ** 2)))
+    return float(np.sqrt(np.mean(det.y_m**2)))
 
 
 def test_perturbations_make_the_model_veer():
     flat = _lateral_rms(_veering_run(GroundPerturbations.off()))
-    spread = {sigma: np.mean([_lateral_rms(_veering_run(GroundPerturbations(seed, heading_rate_sigma_rad_s=sigma)))
-                              for seed in range(6)]) for sigma in (0.02, 0.06)}
+    spread = {
+        sigma: np.mean(
+            [_lateral_rms(_veering_run(GroundPerturbations(seed, heading_rate_sigma_rad_s=sigma))) for seed in range(6)]
+        )
+        for sigma in (0.02, 0.06)
+    }
     # Flat ground: the detrended path is the gait's sway alone. A heading walk bends the path, and the bend left
     # after detrending grows with sigma (as sigma for a path v sigma t^1.5).
     assert spread[0.02] > 1.5 * flat

@@ -36,7 +36,7 @@ def _record(rng, still_s, moving_s=3.0, accel_bias=ACCEL_BIAS, gyro_bias=GYRO_BI
     noise = rng.standard_normal((t.size, 6))
     if correlation:
         for k in range(1, t.size):  # unit variance AR(1)
-            noise[k] = correlation * noise[k - 1] + math.sqrt(1 - correlation ** 2) * noise[k]
+            noise[k] = correlation * noise[k - 1] + math.sqrt(1 - correlation**2) * noise[k]
     accel = np.tile([0.0, 0.0, G], (t.size, 1)) + accel_bias + ACCEL_SIGMA * noise[:, :3]
     gyro = np.tile(gyro_bias, (t.size, 1)) + GYRO_SIGMA * noise[:, 3:]
     gyro[moving, 2] += 0.8 * np.sin(2 * math.pi * 1.5 * t[moving])
@@ -131,13 +131,15 @@ def test_the_golden_sample_log_carries_imu_data_that_is_not_still():
 
 # ---- a native log written by the firmware's own encoder
 
-STILL_S = 2.5          # before the RUN edge
-RUN_S = 38.0           # the gait after it
-TICK_US = 5000         # 200 Hz
+STILL_S = 2.5  # before the RUN edge
+RUN_S = 38.0  # the gait after it
+TICK_US = 5000  # 200 Hz
 ACCEL_LSB = 0.122e-3 * 9.80665  # +-4 g
 GYRO_LSB = math.radians(70e-3)  # 2000 dps
-UNITS = {"imu_head": (np.array([0.09, -0.15, 0.06]), np.array([-0.012, 0.006, 0.009])),
-         "imu_tail": (np.array([-0.18, 0.05, -0.11]), np.array([0.004, -0.010, -0.007]))}
+UNITS = {
+    "imu_head": (np.array([0.09, -0.15, 0.06]), np.array([-0.012, 0.006, 0.009])),
+    "imu_tail": (np.array([-0.18, 0.05, -0.11]), np.array([0.004, -0.010, -0.007])),
+}
 
 
 def _native_script(rng) -> str:
@@ -146,10 +148,21 @@ def _native_script(rng) -> str:
     dist = wheel_distances(PARAMS, traj.t_s, traj.u_m_s, traj.theta_rad, traj.phi_rad, traj.x2_m, traj.y2_m)
     counts = [encoder_counts(PARAMS, d) for d in (dist.front_left_m, dist.front_right_m, dist.rear_m)]
     imus = BodyImus(PARAMS)
-    moving = [imus.sample(*row) for row in zip(traj.t_s, traj.x_m, traj.y_m, traj.theta_rad, traj.u_m_s,
-                                               traj.phi_rad, traj.phid_rad_s)]
-    lines = ["log_id 0x00ba5e11", "board mega_logger", "fw 0.1.0", "build imu-test", "rtc 2026 12 15 13 26 0 1",
-             "t0_us 1000", "rate_hz 200", "imu_decimation 2", "meta amp_deg=25", "meta freq_hz=1.5"]
+    moving = [
+        imus.sample(*row) for row in zip(traj.t_s, traj.x_m, traj.y_m, traj.theta_rad, traj.u_m_s, traj.phi_rad, traj.phid_rad_s)
+    ]
+    lines = [
+        "log_id 0x00ba5e11",
+        "board mega_logger",
+        "fw 0.1.0",
+        "build imu-test",
+        "rtc 2026 12 15 13 26 0 1",
+        "t0_us 1000",
+        "rate_hz 200",
+        "imu_decimation 2",
+        "meta amp_deg=25",
+        "meta freq_hz=1.5",
+    ]
     n_still = round(STILL_S * 200)
     for i in range(n_still + len(traj.t_s)):
         t_us = 1000 + TICK_US * i

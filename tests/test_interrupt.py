@@ -33,10 +33,28 @@ def _tagged(tag: str) -> list[int]:
 def _start_big_sweep(tmp_path: Path) -> tuple[subprocess.Popen, str]:
     tag = uuid.uuid4().hex
     freqs = ",".join(f"{0.5 + 0.01 * i:.2f}" for i in range(250))
-    proc = subprocess.Popen([sys.executable, "-m", "host.cli", "sweep", "--freqs", freqs, "--amps-deg", "10,20,30",
-                             "--workers", "2", "--out", str(tmp_path / "sweep.csv")], cwd=ROOT,
-                            env=dict(os.environ, LANDFISH_TEST_TAG=tag), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)  # its own process group
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "host.cli",
+            "sweep",
+            "--freqs",
+            freqs,
+            "--amps-deg",
+            "10,20,30",
+            "--workers",
+            "2",
+            "--out",
+            str(tmp_path / "sweep.csv"),
+        ],
+        cwd=ROOT,
+        env=dict(os.environ, LANDFISH_TEST_TAG=tag),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )  # its own process group
     deadline = time.monotonic() + HANG_GUARD_S
     while len(_tagged(tag)) < 3:  # the command and its two workers
         assert proc.poll() is None, proc.stderr.read()
@@ -75,10 +93,37 @@ def test_a_sweep_s_workers_end_when_the_command_is_killed_outright(tmp_path):
 
 
 def _study(out: Path, tag: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "host.cli", "study", "--rig", "virtual", "--freqs", "1", "1.5",
-                             "--amps-deg", "20", "--duration", "5", "--window", "1.5", "4.5", "--workers", "2",
-                             "--out", str(out), "--json"], cwd=ROOT, env=dict(os.environ, LANDFISH_TEST_TAG=tag),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "host.cli",
+            "study",
+            "--rig",
+            "virtual",
+            "--freqs",
+            "1",
+            "1.5",
+            "--amps-deg",
+            "20",
+            "--duration",
+            "5",
+            "--window",
+            "1.5",
+            "4.5",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+            "--json",
+        ],
+        cwd=ROOT,
+        env=dict(os.environ, LANDFISH_TEST_TAG=tag),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 @pytest.mark.emu

@@ -27,8 +27,9 @@ from tools.logfmt_tool import sample_logs  # noqa: E402
 
 DATA = ROOT / "tests" / "data"
 # derandomize: the same examples on every run, so CI never flakes on a 1-in-65,536 case
-HYPOTHESIS = settings(max_examples=60, deadline=None, derandomize=True, database=None,
-                      suppress_health_check=[HealthCheck.function_scoped_fixture])
+HYPOTHESIS = settings(
+    max_examples=60, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 
 
 @pytest.fixture(scope="session")
@@ -43,11 +44,26 @@ def write(tool, script: str, tmp_path: Path, name: str = "log.bin") -> tuple[byt
     return out.read_bytes(), printed
 
 
-HEADER_LINES = ["log_id 0x00c0ffee", "board mega_logger", "fw 0.1.0", "build test", "rtc 2026 12 15 13 26 0 1",
-                "rate_hz 500", "imu_decimation 5", "cal wheel_fl_sign -1", "cal joint_zero_raw 2047",
-                "cal accel_range_g 16", "cal gyro_range_dps 245", "cal mag_range_gauss 12", "cal wheel_counts_per_rev 20000",
-                "meta trial_id=T07", "meta amp_deg=25", "meta freq_hz=1.5", "meta phase_rad=0.5",
-                "meta operator=Ada Lovelace"]
+HEADER_LINES = [
+    "log_id 0x00c0ffee",
+    "board mega_logger",
+    "fw 0.1.0",
+    "build test",
+    "rtc 2026 12 15 13 26 0 1",
+    "rate_hz 500",
+    "imu_decimation 5",
+    "cal wheel_fl_sign -1",
+    "cal joint_zero_raw 2047",
+    "cal accel_range_g 16",
+    "cal gyro_range_dps 245",
+    "cal mag_range_gauss 12",
+    "cal wheel_counts_per_rev 20000",
+    "meta trial_id=T07",
+    "meta amp_deg=25",
+    "meta freq_hz=1.5",
+    "meta phase_rad=0.5",
+    "meta operator=Ada Lovelace",
+]
 
 
 def random_records(rng, n_enc: int, t0: int) -> dict[str, np.ndarray]:
@@ -62,13 +78,29 @@ def random_records(rng, n_enc: int, t0: int) -> dict[str, np.ndarray]:
         v[:2] = [lo, hi]
         return v
 
-    enc = np.column_stack([t, ends(i32.min, i32.max, n_enc), ends(i32.min, i32.max, n_enc),
-                           ends(i32.min, i32.max, n_enc), ends(0, 4095, n_enc), ends(0, 255, n_enc)])
-    imu = {name: np.column_stack([(ti + off) % 2**32, *(ends(-32768, 32767, n_imu) for _ in range(9)),
-                                  ends(0, 255, n_imu)]) for name, off in (("imu_head", 300), ("imu_tail", 800))}
+    enc = np.column_stack(
+        [
+            t,
+            ends(i32.min, i32.max, n_enc),
+            ends(i32.min, i32.max, n_enc),
+            ends(i32.min, i32.max, n_enc),
+            ends(0, 4095, n_enc),
+            ends(0, 255, n_enc),
+        ]
+    )
+    imu = {
+        name: np.column_stack([(ti + off) % 2**32, *(ends(-32768, 32767, n_imu) for _ in range(9)), ends(0, 255, n_imu)])
+        for name, off in (("imu_head", 300), ("imu_tail", 800))
+    }
     n_ev = max(2, n_enc // 40)
-    ev = np.column_stack([(t[:: max(1, n_enc // n_ev)][:n_ev] + 1000) % 2**32, ends(0, 255, n_ev), ends(0, 255, n_ev),
-                          ends(i32.min, i32.max, n_ev)])
+    ev = np.column_stack(
+        [
+            (t[:: max(1, n_enc // n_ev)][:n_ev] + 1000) % 2**32,
+            ends(0, 255, n_ev),
+            ends(0, 255, n_ev),
+            ends(i32.min, i32.max, n_ev),
+        ]
+    )
     return {"enc": enc, **imu, "event": ev}
 
 
@@ -83,9 +115,11 @@ def script_for(records: dict[str, np.ndarray], t0: int, close: bool = True) -> s
     return "\n".join(lines) + "\n"
 
 
-FIELDS = {"enc": ["t_us", "wheel_fl_counts", "wheel_fr_counts", "wheel_r_counts", "joint_raw", "flags"],
-          "imu_head": ["t_us", *(f"{q}_{a}_raw" for q in ("accel", "gyro", "mag") for a in "xyz"), "flags"],
-          "event": ["t_us", "kind", "code", "value"]}
+FIELDS = {
+    "enc": ["t_us", "wheel_fl_counts", "wheel_fr_counts", "wheel_r_counts", "joint_raw", "flags"],
+    "imu_head": ["t_us", *(f"{q}_{a}_raw" for q in ("accel", "gyro", "mag") for a in "xyz"), "flags"],
+    "event": ["t_us", "kind", "code", "value"],
+}
 FIELDS["imu_tail"] = FIELDS["imu_head"]
 
 
@@ -123,7 +157,7 @@ def test_every_field_round_trips_exactly(tool, tmp_path):
     r = log.report
     assert r.clean and r.checksum == "ok" and r.has_trailer and r.end_reason == "stop"
     assert r.trailer_records == sum(len(a) for a in records.values())
-    assert r.file_crc32 == printed["crc32"] == zlib.crc32(data[:printed["blocks"] * BLOCK_SIZE])
+    assert r.file_crc32 == printed["crc32"] == zlib.crc32(data[: printed["blocks"] * BLOCK_SIZE])
     assert len(data) == (printed["blocks"] + 1) * BLOCK_SIZE
     assert r.verified_through_seq == printed["blocks"]
     assert r.duration_s == pytest.approx((t_unwrapped[-1] + 1000 - t0) * 1e-6, abs=0.01)
@@ -134,7 +168,14 @@ def test_header_round_trips(tool, tmp_path):
     log = parse_log(data)
     h = log.header
     assert (h.board, h.fw, h.build, h.log_id, h.t0_us, h.rate_hz, h.imu_decimation) == (
-        "mega_logger", "0.1.0", "test", 0xC0FFEE, 123, 500.0, 5)
+        "mega_logger",
+        "0.1.0",
+        "test",
+        0xC0FFEE,
+        123,
+        500.0,
+        5,
+    )
     assert h.rtc.isoformat() == "2026-12-15T13:26:00"
     assert h.header_blocks == printed["header_blocks"] == log.report.header_blocks
     assert (h.trial_id, h.amp_deg, h.freq_hz, h.phase_rad) == ("T07", 25.0, 1.5, 0.5)
@@ -144,7 +185,13 @@ def test_header_round_trips(tool, tmp_path):
     assert list(h.streams) == ["enc", "imu_head", "imu_tail", "event"]
     joint = h.streams["enc"].fields[4]
     assert (joint.name, joint.type, joint.unit, joint.si_name, joint.si_unit, joint.mod) == (
-        "joint_raw", "u16", "raw", "phi_rad", "rad", 4096)
+        "joint_raw",
+        "u16",
+        "raw",
+        "phi_rad",
+        "rad",
+        4096,
+    )
     assert log.report.end_reason == "card_error"
     assert log["enc"].si["t_s"][0] == pytest.approx(77e-6)
     assert not h.problems
@@ -213,7 +260,11 @@ def test_golden_sample_parses_to_its_script():
     np.testing.assert_allclose(enc.si["wheel_fr_rad"], 40 * ticks * 2 * np.pi / 20480, rtol=1e-15)
     np.testing.assert_allclose(log["imu_head"].si["accel_z_m_s2"], 9.8070, atol=1e-3)  # 1 g at the 4 g range
     assert [(e.kind, e.code, e.value) for e in log.events] == [
-        ("run_edge", "none", 1), ("error", "sample_late", 812), ("mark", "none", 40), ("run_edge", "none", 0)]
+        ("run_edge", "none", 1),
+        ("error", "sample_late", 812),
+        ("mark", "none", 40),
+        ("run_edge", "none", 0),
+    ]
     assert log.events[0].t_s == pytest.approx(0.051234)
     r = log.report
     assert r.clean and r.dropped_records == 5 and r.drops == [(10, pytest.approx(0.19), 5)]
@@ -309,8 +360,11 @@ def parse_or_error(data: bytes):
 def test_truncated_at_any_length(base, data):
     full = base["data"]
     h = base["header_blocks"] * BLOCK_SIZE
-    length = data.draw(st.one_of(st.integers(0, len(full)), st.sampled_from([0, 1, 31, 32, 511, 512, h - 1, h, h + 1,
-                                                                               len(full) - 512, len(full) - 1])))
+    length = data.draw(
+        st.one_of(
+            st.integers(0, len(full)), st.sampled_from([0, 1, 31, 32, 511, 512, h - 1, h, h + 1, len(full) - 512, len(full) - 1])
+        )
+    )
     log = parse_or_error(full[:length])
     if length < h:
         assert log is None
@@ -333,7 +387,7 @@ def test_a_corrupted_block_is_skipped_and_the_rest_recovered(base, data):
     positions = data.draw(st.lists(st.integers(0, BLOCK_SIZE - 1), min_size=1, max_size=8, unique=True))
     for p in positions:
         full[k * BLOCK_SIZE + p] ^= data.draw(st.integers(1, 255))
-    block = bytes(full[k * BLOCK_SIZE:(k + 1) * BLOCK_SIZE])
+    block = bytes(full[k * BLOCK_SIZE : (k + 1) * BLOCK_SIZE])
     collision = binascii.crc_hqx(block[:510], 0xFFFF) == int.from_bytes(block[510:], "little")
     assume(not (collision and k == base["blocks"] - 1))  # the trailer has no successor to check it by CRC-32
     log = parse_or_error(bytes(full))
@@ -363,7 +417,7 @@ def test_bytes_inserted_or_lost_shift_the_rest(base, data):
         hit = set() if at % BLOCK_SIZE == 0 else {at // BLOCK_SIZE}
     else:
         n = data.draw(st.integers(1, 700))
-        damaged = full[:at] + full[at + n:]
+        damaged = full[:at] + full[at + n :]
         hit = set(range(at // BLOCK_SIZE, (at + n - 1) // BLOCK_SIZE + 1))
         if at % BLOCK_SIZE == 0 and n % BLOCK_SIZE == 0:
             hit = set(range(at // BLOCK_SIZE, (at + n) // BLOCK_SIZE))
@@ -383,7 +437,7 @@ def test_shuffled_and_duplicated_blocks(base, data):
     for d in dups:
         order.insert(data.draw(st.integers(0, len(order))), d)
     full = base["data"]
-    log = parse_or_error(b"".join(full[i * BLOCK_SIZE:(i + 1) * BLOCK_SIZE] for i in order))
+    log = parse_or_error(b"".join(full[i * BLOCK_SIZE : (i + 1) * BLOCK_SIZE] for i in order))
     r = log.report
     assert recovered(log) == ids_of(base, range(n))
     assert r.duplicate_blocks == len(dups) and r.skipped_bytes == BLOCK_SIZE * len(dups)
@@ -397,8 +451,8 @@ def test_shuffled_and_duplicated_blocks(base, data):
 @given(st.binary(max_size=4 * BLOCK_SIZE), st.integers(0, 3))
 def test_random_bytes_alone_or_after_a_header(base, junk, where):
     assert parse_or_error(junk) is None
-    h = base["data"][:base["header_blocks"] * BLOCK_SIZE]
-    tail = base["data"][len(h):]
+    h = base["data"][: base["header_blocks"] * BLOCK_SIZE]
+    tail = base["data"][len(h) :]
     log = parse_or_error(h + junk if where else h + junk + tail)
     assert log is not None
     if not where:
@@ -406,8 +460,17 @@ def test_random_bytes_alone_or_after_a_header(base, junk, where):
         assert log.report.skipped_bytes == len(junk) and log.report.checksum == "ok"
 
 
-def frame(payload: bytes, kind: str, seq: int, count: int, word_a: int = 0, word_b: int = 0, log_id: int = 0xC0FFEE,
-          crc32_prev: int = 0, used: int | None = None) -> bytes:
+def frame(
+    payload: bytes,
+    kind: str,
+    seq: int,
+    count: int,
+    word_a: int = 0,
+    word_b: int = 0,
+    log_id: int = 0xC0FFEE,
+    crc32_prev: int = 0,
+    used: int | None = None,
+) -> bytes:
     """A block built from the spec, with a correct CRC-16 whatever its content."""
     used = len(payload) if used is None else used
     head = HEAD.pack(b"LFLG", ord(kind), 1, used, log_id, seq, crc32_prev, word_a, word_b, count, 0)
@@ -416,7 +479,7 @@ def frame(payload: bytes, kind: str, seq: int, count: int, word_a: int = 0, word
 
 
 def header_blocks(text: bytes) -> bytes:
-    parts = [text[i:i + PAYLOAD_SIZE] for i in range(0, len(text), PAYLOAD_SIZE)] or [b""]
+    parts = [text[i : i + PAYLOAD_SIZE] for i in range(0, len(text), PAYLOAD_SIZE)] or [b""]
     return b"".join(frame(p, "H", k, len(parts), word_a=len(text)) for k, p in enumerate(parts))
 
 
@@ -424,7 +487,7 @@ def rechain(data: bytes, first_seq: int = 0) -> bytes:
     """Renumbers the blocks and rewrites their CRC-32 chain and CRC-16s, as a logger would have written them."""
     out, running = [], 0
     for k in range(len(data) // BLOCK_SIZE):
-        b = bytearray(data[k * BLOCK_SIZE:(k + 1) * BLOCK_SIZE])
+        b = bytearray(data[k * BLOCK_SIZE : (k + 1) * BLOCK_SIZE])
         struct.pack_into("<II", b, 12, first_seq + k, running)
         struct.pack_into("<H", b, 510, binascii.crc_hqx(bytes(b[:510]), 0xFFFF))
         running = zlib.crc32(b, running)
@@ -447,25 +510,34 @@ def test_forged_headers_with_good_crcs(base, data):
         elif action == "word" and lines[i]:
             words = lines[i].split(" ")
             words[data.draw(st.integers(0, len(words) - 1))] = data.draw(
-                st.sampled_from(["", "x", "-1", "0", "99999999999999", "1e999", "u64", "off=nope", "mod=0", "pi/0"]))
+                st.sampled_from(["", "x", "-1", "0", "99999999999999", "1e999", "u64", "off=nope", "mod=0", "pi/0"])
+            )
             lines[i] = " ".join(words)
         else:
             lines[i] = data.draw(st.text(alphabet=st.characters(min_codepoint=32, max_codepoint=126), max_size=40))
     forged = "\n".join(lines).encode()
-    data_blocks = base["data"][base["header_blocks"] * BLOCK_SIZE:]
+    data_blocks = base["data"][base["header_blocks"] * BLOCK_SIZE :]
     parse_or_error(rechain(header_blocks(forged) + data_blocks))
 
 
 @HYPOTHESIS
 @given(st.data())
 def test_forged_data_blocks_with_good_crcs(base, data):
-    h = base["data"][:base["header_blocks"] * BLOCK_SIZE]
+    h = base["data"][: base["header_blocks"] * BLOCK_SIZE]
     forged = []
     for k in range(data.draw(st.integers(1, 4))):
         payload = data.draw(st.binary(max_size=PAYLOAD_SIZE))
         count = data.draw(st.integers(0, len(payload) // 5))
-        forged.append(frame(payload, "D", base["header_blocks"] + k, count, word_a=data.draw(st.integers(0, 2**32 - 1)),
-                            word_b=data.draw(st.integers(0, 2**32 - 1))))
+        forged.append(
+            frame(
+                payload,
+                "D",
+                base["header_blocks"] + k,
+                count,
+                word_a=data.draw(st.integers(0, 2**32 - 1)),
+                word_b=data.draw(st.integers(0, 2**32 - 1)),
+            )
+        )
     log = parse_or_error(rechain(h + b"".join(forged)))
     assert log is not None
     assert log.report.data_blocks + log.report.bad_blocks == len(forged)
@@ -477,10 +549,10 @@ def test_logs_of_another_id_and_stale_space_after_the_trailer(base, tool, tmp_pa
     r = log.report
     assert recovered(log) == ids_of(base, range(base["blocks"]))
     assert r.clean and r.foreign_blocks == 0 and r.after_trailer_bytes == len(other) + 3000
-    log = parse_log(other[:BLOCK_SIZE * 2] + base["data"])  # an older log's first blocks, then ours
+    log = parse_log(other[: BLOCK_SIZE * 2] + base["data"])  # an older log's first blocks, then ours
     assert log.header.log_id == 0xC0FFEE and recovered(log) == ids_of(base, range(base["blocks"]))
     assert log.report.foreign_blocks == 2 and log.report.skipped_bytes == 2 * BLOCK_SIZE
-    log = parse_log(base["data"][:BLOCK_SIZE * 3] + other)  # ours torn in its header, then a whole one
+    log = parse_log(base["data"][: BLOCK_SIZE * 3] + other)  # ours torn in its header, then a whole one
     assert log.header.log_id == 0x99 and log.report.foreign_blocks == 3
 
 
@@ -488,9 +560,9 @@ def test_clear_errors_for_what_cannot_be_read(base):
     with pytest.raises(LogFormatError, match="no valid block"):
         parse_log(b"")
     with pytest.raises(LogFormatError, match="no header block"):
-        parse_log(base["data"][base["header_blocks"] * BLOCK_SIZE:])
+        parse_log(base["data"][base["header_blocks"] * BLOCK_SIZE :])
     with pytest.raises(LogFormatError, match="header block 2 of"):
-        parse_log(base["data"][:BLOCK_SIZE] + base["data"][2 * BLOCK_SIZE:])
+        parse_log(base["data"][:BLOCK_SIZE] + base["data"][2 * BLOCK_SIZE :])
     with pytest.raises(LogFormatError, match="version 2"):
         parse_header("landfish-log 2\nend\n")
     text = parse_log(base["data"]).header.text
@@ -507,7 +579,7 @@ def test_a_block_numbered_far_beyond_the_rest_is_a_gap_not_a_hang(base):
 
 def test_a_bad_scale_makes_nan_and_a_problem_not_an_error(base):
     text = parse_log(base["data"]).header.text.replace("cal wheel_counts_per_rev=20000", "cal wheel_counts_per_rev=0")
-    forged = header_blocks(text.encode()) + base["data"][base["header_blocks"] * BLOCK_SIZE:]
+    forged = header_blocks(text.encode()) + base["data"][base["header_blocks"] * BLOCK_SIZE :]
     log = parse_log(rechain(forged))
     assert np.isnan(log["enc"].si["wheel_fl_rad"]).all()
     assert np.isfinite(log["enc"].si["phi_rad"]).all()
@@ -530,34 +602,37 @@ def with_header(base, old: str, new: str) -> bytes:
     """The base log with one header line replaced, re-chained as a logger would have written it."""
     text = parse_log(base["data"]).header.text
     assert old in text
-    return rechain(header_blocks(text.replace(old, new, 1).encode()) + base["data"][base["header_blocks"] * BLOCK_SIZE:])
+    return rechain(header_blocks(text.replace(old, new, 1).encode()) + base["data"][base["header_blocks"] * BLOCK_SIZE :])
 
 
-@pytest.mark.parametrize("old, new, finding", [
-    ("rate_hz 500\n", "rate_hz 0\n", "rate_hz '0' is not a whole number in 1..65535"),
-    ("rate_hz 500\n", "rate_hz -200\n", "rate_hz '-200' is not a whole number in 1..65535"),
-    ("rate_hz 500\n", "rate_hz 1e999\n", "rate_hz '1e999' is not a whole number in 1..65535"),
-    ("rate_hz 500\n", "rate_hz inf\n", "rate_hz 'inf' is not a whole number in 1..65535"),
-    ("rate_hz 500\n", "rate_hz 65536\n", "rate_hz '65536' is not a whole number in 1..65535"),
-    ("rate_hz 500\n", "rate_hz 200.5\n", "rate_hz '200.5' is not a whole number in 1..65535"),
-    ("rate_hz 500\n", "rate_hz 500\nrate_hz 200\n", "'rate_hz' is given twice"),
-    ("rate_hz 500\n", "rate_hz 500 Hz\n", "a rate_hz line is 'rate_hz VALUE', one word"),
-    ("imu_decimation 5\n", "imu_decimation 0\n", "imu_decimation '0' is not a whole number in 1..255"),
-    ("imu_decimation 5\n", "imu_decimation -5\n", "imu_decimation '-5' is not a whole number in 1..255"),
-    ("imu_decimation 5\n", "imu_decimation 256\n", "imu_decimation '256' is not a whole number in 1..255"),
-    ("t0_us 1000000\n", "t0_us -1\n", "t0_us '-1' is not a whole number in 0..4294967295"),
-    ("t0_us 1000000\n", "t0_us 4294967296\n", "t0_us '4294967296' is not a whole number in 0..4294967295"),
-    ("board mega_logger\n", "board mega_logger\nmeta_invalid -2\n", "meta_invalid '-2' is not a whole number in 1.."),
-    ("board mega_logger\n", "board mega_logger\nmeta_invalid 0\n", "meta_invalid '0' is not a whole number in 1.."),
-    ("rtc 2026-12-15T13:26:00\n", "rtc 2026-02-30T13:26:00\n", "rtc '2026-02-30T13:26:00' is not a YYYY-MM-DDTHH:MM:SS"),
-    ("cal wheel_decoder=0\n", "cal wheel_decoder=-\n", "cal wheel_decoder '-' is not a finite number"),
-    ("cal wheel_decoder=0\n", "cal wheel_decoder=1e999\n", "cal wheel_decoder '1e999' is not a finite number"),
-    ("b flags 0 run\n", "b flags -1 run\n", "bit -1 is outside flags (bits 0..7)"),
-    ("b flags 0 run\n", "b flags 8 run\n", "bit 8 is outside flags (bits 0..7)"),
-    ("b flags 0 run\n", "b wheel_fl_counts 0 run\n", "flag bits need an unsigned integer field; wheel_fl_counts is i32"),
-    ("e code 0 none\n", "e code -1 none\n", "enum value -1 is not a value of code (u8)"),
-    ("e code 0 none\n", "e code 256 none\n", "enum value 256 is not a value of code (u8)"),
-])
+@pytest.mark.parametrize(
+    "old, new, finding",
+    [
+        ("rate_hz 500\n", "rate_hz 0\n", "rate_hz '0' is not a whole number in 1..65535"),
+        ("rate_hz 500\n", "rate_hz -200\n", "rate_hz '-200' is not a whole number in 1..65535"),
+        ("rate_hz 500\n", "rate_hz 1e999\n", "rate_hz '1e999' is not a whole number in 1..65535"),
+        ("rate_hz 500\n", "rate_hz inf\n", "rate_hz 'inf' is not a whole number in 1..65535"),
+        ("rate_hz 500\n", "rate_hz 65536\n", "rate_hz '65536' is not a whole number in 1..65535"),
+        ("rate_hz 500\n", "rate_hz 200.5\n", "rate_hz '200.5' is not a whole number in 1..65535"),
+        ("rate_hz 500\n", "rate_hz 500\nrate_hz 200\n", "'rate_hz' is given twice"),
+        ("rate_hz 500\n", "rate_hz 500 Hz\n", "a rate_hz line is 'rate_hz VALUE', one word"),
+        ("imu_decimation 5\n", "imu_decimation 0\n", "imu_decimation '0' is not a whole number in 1..255"),
+        ("imu_decimation 5\n", "imu_decimation -5\n", "imu_decimation '-5' is not a whole number in 1..255"),
+        ("imu_decimation 5\n", "imu_decimation 256\n", "imu_decimation '256' is not a whole number in 1..255"),
+        ("t0_us 1000000\n", "t0_us -1\n", "t0_us '-1' is not a whole number in 0..4294967295"),
+        ("t0_us 1000000\n", "t0_us 4294967296\n", "t0_us '4294967296' is not a whole number in 0..4294967295"),
+        ("board mega_logger\n", "board mega_logger\nmeta_invalid -2\n", "meta_invalid '-2' is not a whole number in 1.."),
+        ("board mega_logger\n", "board mega_logger\nmeta_invalid 0\n", "meta_invalid '0' is not a whole number in 1.."),
+        ("rtc 2026-12-15T13:26:00\n", "rtc 2026-02-30T13:26:00\n", "rtc '2026-02-30T13:26:00' is not a YYYY-MM-DDTHH:MM:SS"),
+        ("cal wheel_decoder=0\n", "cal wheel_decoder=-\n", "cal wheel_decoder '-' is not a finite number"),
+        ("cal wheel_decoder=0\n", "cal wheel_decoder=1e999\n", "cal wheel_decoder '1e999' is not a finite number"),
+        ("b flags 0 run\n", "b flags -1 run\n", "bit -1 is outside flags (bits 0..7)"),
+        ("b flags 0 run\n", "b flags 8 run\n", "bit 8 is outside flags (bits 0..7)"),
+        ("b flags 0 run\n", "b wheel_fl_counts 0 run\n", "flag bits need an unsigned integer field; wheel_fl_counts is i32"),
+        ("e code 0 none\n", "e code -1 none\n", "enum value -1 is not a value of code (u8)"),
+        ("e code 0 none\n", "e code 256 none\n", "enum value 256 is not a value of code (u8)"),
+    ],
+)
 def test_each_impossible_header_value_is_a_finding(base, old, new, finding):
     log = parse_or_error(with_header(base, old, new))
     assert log is not None, "a bad header value must not make the log unreadable"
@@ -584,8 +659,7 @@ def test_an_unknown_end_reason_is_a_finding(base):
     log = parse_log(rechain(bytes(data)))
     r = log.report
     assert r.end_reason == "7" and r.checksum == "ok" and not r.clean
-    assert "trailer: end reason 7 is not one the format defines (0 stop, 1 card_full, 2 card_error, 3 low_power)" \
-        in r.problems
+    assert "trailer: end reason 7 is not one the format defines (0 stop, 1 card_full, 2 card_error, 3 low_power)" in r.problems
     assert recovered(log) == ids_of(base, range(base["blocks"]))
 
 
@@ -633,8 +707,8 @@ def test_a_valid_block_among_dense_magics_is_found_at_any_offset(base):
     full = base["data"]
     h = base["header_blocks"] * BLOCK_SIZE
     for lead in (0, 1, 3, 4 * SPARSE_MAGICS + 1, 4 * SPARSE_MAGICS + 2):  # before and after the turn to numpy
-        junk = MAGIC * (2 * SPARSE_MAGICS) + MAGIC[:lead % 4] + MAGIC * (lead // 4)
-        log = parse_log(full[:h] + junk + full[h:h + BLOCK_SIZE] + junk + full[h + BLOCK_SIZE:])
+        junk = MAGIC * (2 * SPARSE_MAGICS) + MAGIC[: lead % 4] + MAGIC * (lead // 4)
+        log = parse_log(full[:h] + junk + full[h : h + BLOCK_SIZE] + junk + full[h + BLOCK_SIZE :])
         assert recovered(log) == ids_of(base, range(base["blocks"])), lead
         assert [s.length for s in log.report.skips] == [len(junk), len(junk)]
         assert log.report.checksum == "ok"
@@ -647,9 +721,9 @@ def test_dense_magics_inserted_anywhere_and_cut_at_any_length(base, data):
     h = base["header_blocks"] * BLOCK_SIZE
     at = data.draw(st.integers(h, len(full)), label="at")
     junk = MAGIC * data.draw(st.integers(SPARSE_MAGICS - 2, 3 * SPARSE_MAGICS), label="magics")
-    junk = junk[data.draw(st.integers(0, 3), label="cut"):]
+    junk = junk[data.draw(st.integers(0, 3), label="cut") :]
     damaged = full[:at] + junk + full[at:]
-    damaged = damaged[:data.draw(st.integers(len(damaged) - 2 * BLOCK_SIZE, len(damaged)), label="length")]
+    damaged = damaged[: data.draw(st.integers(len(damaged) - 2 * BLOCK_SIZE, len(damaged)), label="length")]
     log = parse_or_error(damaged)
     assert log is not None
     r = log.report

@@ -53,8 +53,17 @@ def one_line_error(result, needle):
 
 def log_script(ticks: int, log_id: int = 0x10C0FFEE, close: bool = True) -> str:
     """A log at 200 Hz with the IMUs every tick: about 68 bytes a tick."""
-    lines = [f"log_id {log_id:#x}", "board mega_logger", "fw 0.1.0", "build fake", "rtc 2026 12 15 13 26 0 1",
-             "t0_us 1000", "rate_hz 200", "imu_decimation 1", "meta trial_id=fake-1"]
+    lines = [
+        f"log_id {log_id:#x}",
+        "board mega_logger",
+        "fw 0.1.0",
+        "build fake",
+        "rtc 2026 12 15 13 26 0 1",
+        "t0_us 1000",
+        "rate_hz 200",
+        "imu_decimation 1",
+        "meta trial_id=fake-1",
+    ]
     rng = np.random.default_rng(log_id)
     for i in range(ticks):
         t = 1000 + 5000 * i
@@ -73,8 +82,7 @@ def logs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("logs")
     tool = sample_logs.build(tmp)
     out = {}
-    for name, ticks, close in (("LOG00001.BIN", 300, True), ("LOG00002.BIN", 20_000, True),
-                               ("LOG00003.BIN", 500, False)):
+    for name, ticks, close in (("LOG00001.BIN", 300, True), ("LOG00002.BIN", 20_000, True), ("LOG00003.BIN", 500, False)):
         path = tmp / name
         sample_logs.write(tool, log_script(ticks, 0x10C00000 + ticks, close), path)
         data = path.read_bytes()
@@ -93,8 +101,9 @@ class FakeLogger:
     rates (seeded), silence after a number of bytes (a pulled cable), names that `ls` reports instead of the
     real ones."""
 
-    def __init__(self, files: dict[str, bytes], corrupt_rate=0.0, drop_rate=0.0, seed=7, proto=None,
-                 board="mega_logger", silent=False):
+    def __init__(
+        self, files: dict[str, bytes], corrupt_rate=0.0, drop_rate=0.0, seed=7, proto=None, board="mega_logger", silent=False
+    ):
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         self.path = os.ttyname(self.slave)
@@ -128,7 +137,7 @@ class FakeLogger:
 
     def _send(self, data: bytes) -> None:
         if self.silent_after is not None and self.sent + len(data) > self.silent_after:
-            data = data[:max(0, self.silent_after - self.sent)]
+            data = data[: max(0, self.silent_after - self.sent)]
             self.silent = True
         self.sent += len(data)
         if self.corrupt_rate or self.drop_rate:
@@ -169,9 +178,12 @@ class FakeLogger:
         if name == "id":
             return self._reply(seq, f"ok id board={self.board} fw=9.9.9 proto={self.proto} build=fake")
         if name == "status":
-            return self._reply(seq, f"ok status state={self.state} fault=NONE t_ms=1234 file=- samples=0 blocks=0 "
-                                    "overruns=0 card=ok free_mb=60 joint=ok imu_head=ok imu_tail=ok rtc=ok run=0 "
-                                    "wheels=ls7366r_x4")
+            return self._reply(
+                seq,
+                f"ok status state={self.state} fault=NONE t_ms=1234 file=- samples=0 blocks=0 "
+                "overruns=0 card=ok free_mb=60 joint=ok imu_head=ok imu_tail=ok rtc=ok run=0 "
+                "wheels=ls7366r_x4",
+            )
         if name == "get":
             names = [r.param] if r.param else list(self.params)
             return self._reply(seq, "ok get " + " ".join(f"{n}={self.params[n]:g}" for n in names))
@@ -188,8 +200,9 @@ class FakeLogger:
             complete = parse_log(data).report.checksum == "ok"
             crc = f"{zlib.crc32(data[:-512]):08X}" if complete else "-"
             crc = self.crcs.get(shown, crc)
-            return self._reply(seq, f"ok ls index={index} count={len(names)} name={shown} size={len(data)} "
-                                    f"complete={int(complete)} crc32={crc}")
+            return self._reply(
+                seq, f"ok ls index={index} count={len(names)} name={shown} size={len(data)} complete={int(complete)} crc32={crc}"
+            )
         if name == "rm":
             if self.files.pop(r.word, None) is None:
                 return self._reply(seq, "err NO_FILE no such log")
@@ -201,7 +214,7 @@ class FakeLogger:
                 return self._reply(seq, "err NO_FILE no such log")
             if offset >= len(data) or not 1 <= length <= CODEC.spec.chunk_max:
                 return self._reply(seq, "err OUT_OF_RANGE past the end")
-            chunk = data[offset:offset + length]
+            chunk = data[offset : offset + length]
             self.reads.append((offset, len(chunk)))
             crc = binascii.crc_hqx(chunk, 0xFFFF)
             return self._reply(seq, f"ok read name={r.word} offset={offset} length={len(chunk)} crc={crc:04X}", chunk)
@@ -305,8 +318,10 @@ def test_identify_status_params_and_listing(fake, logs):
 
 
 def test_other_board_or_protocol_version_is_refused(fake):
-    for kwargs, needle in (({"proto": CODEC.spec.version + 1}, "protocol version"),
-                           ({"board": "redboard_drive"}, "not a 'mega_logger'")):
+    for kwargs, needle in (
+        ({"proto": CODEC.spec.version + 1}, "protocol version"),
+        ({"board": "redboard_drive"}, "not a 'mega_logger'"),
+    ):
         logger = fake(**kwargs)
         with SerialLine(logger.path) as line, pytest.raises(protocol.ProtocolError, match=needle):
             LoggerClient(line).identify()
@@ -321,8 +336,26 @@ def test_silence_is_a_transport_error(fake):
 # ---- names from the device
 
 
-@pytest.mark.parametrize("name", ["../LOG1.BIN", "..", ".", "/etc/passwd", "a/b.bin", "LOG\\1.BIN", "", "LONGNAME9.BIN",
-                                  "LOG.BINX", ".BIN", "LOG..BIN", "CON.BIN", "nul", "LOG 1.BIN", "LOG1.BIN\x00"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "../LOG1.BIN",
+        "..",
+        ".",
+        "/etc/passwd",
+        "a/b.bin",
+        "LOG\\1.BIN",
+        "",
+        "LONGNAME9.BIN",
+        "LOG.BINX",
+        ".BIN",
+        "LOG..BIN",
+        "CON.BIN",
+        "nul",
+        "LOG 1.BIN",
+        "LOG1.BIN\x00",
+    ],
+)
 def test_names_that_are_not_plain_8_3_are_refused(name, tmp_path):
     with pytest.raises(UnsafeNameError):
         safe_log_name(name)
@@ -462,8 +495,7 @@ def test_cli_lists_and_downloads_every_log_with_one_line_each(fake, logs, tmp_pa
 def test_cli_download_json_and_resume(fake, logs, tmp_path):
     logger = fake()
     (tmp_path / "LOG00002.BIN.part").write_bytes(logs["LOG00002.BIN"][:300_000])
-    result = landfish("logs", "download", "LOG00002.BIN", "--resume", "--out", str(tmp_path), "--port", logger.path,
-                      "--json")
+    result = landfish("logs", "download", "LOG00002.BIN", "--resume", "--out", str(tmp_path), "--port", logger.path, "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     (got,) = report["downloaded"]

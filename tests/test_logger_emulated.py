@@ -89,9 +89,13 @@ def test_wheel_set_merges_three_encoders_on_port_k():
 def test_rig_options_are_checked():
     o = LoggerRigOptions().with_overrides({"imu_absent": "tail", "card_full": 5000.0, "serial_drop_rate": 1e-4})
     assert o.imu_absent == "tail" and o.card_full == 5000 and o.serial_faulty
-    for values, needle in (({"warp": 1}, "unknown logger rig setting"), ({"imu_absent": "nose"}, "head, tail or both"),
-                           ({"serial_corrupt_rate": 2.0}, r"within \[0, 1\) per byte"), ({"power_cut_at_s": -1.0}, ">= 0 s"),
-                           ({"card_mb": 0.5}, "whole number")):
+    for values, needle in (
+        ({"warp": 1}, "unknown logger rig setting"),
+        ({"imu_absent": "nose"}, "head, tail or both"),
+        ({"serial_corrupt_rate": 2.0}, r"within \[0, 1\) per byte"),
+        ({"power_cut_at_s": -1.0}, ">= 0 s"),
+        ({"card_mb": 0.5}, "whole number"),
+    ):
         with pytest.raises(ParameterError, match=needle):
             LoggerRigOptions().with_overrides(values)
 
@@ -110,8 +114,19 @@ def echo_elf(tmp_path_factory):
     """The emulator tests' UART echo firmware for the Mega at the logger's 1,000,000 baud."""
     assert shutil.which("avr-gcc"), "avr-gcc is missing: run tools/setup_debian.sh"
     elf = tmp_path_factory.mktemp("echo") / "uart_echo.elf"
-    subprocess.run(["avr-gcc", "-mmcu=atmega2560", f"-DF_CPU={F_CPU_HZ}UL", "-DFIXTURE_BAUD=1000000UL", "-Os",
-                    "-o", str(elf), str(ROOT / "tests" / "emu_fixtures" / "uart_echo.c")], check=True)
+    subprocess.run(
+        [
+            "avr-gcc",
+            "-mmcu=atmega2560",
+            f"-DF_CPU={F_CPU_HZ}UL",
+            "-DFIXTURE_BAUD=1000000UL",
+            "-Os",
+            "-o",
+            str(elf),
+            str(ROOT / "tests" / "emu_fixtures" / "uart_echo.c"),
+        ],
+        check=True,
+    )
     return elf
 
 
@@ -121,7 +136,7 @@ def _echo(rig, payload: bytes) -> bytes:
     line = RigLine(rig, rig, "virtual echo", timeout_s=1.0)
     assert line.read_line(5.0) == b"ready"
     for i in range(0, len(payload), 128):  # paced: the echo's ring holds 256 bytes
-        line.write_line(payload[i:i + 128])
+        line.write_line(payload[i : i + 128])
         line.sleep(0.002)
     got = bytearray()
     while chunk := line.read_exact(4096, 1.0):
@@ -133,8 +148,11 @@ def _echo(rig, payload: bytes) -> bytes:
 @pytest.mark.parametrize("kind", ["corrupt", "drop"])
 def test_serial_relay_flips_and_drops_bytes_at_its_rate(echo_elf, kind):
     rate = 2e-3
-    options = LoggerRigOptions(serial_faults="to_host", serial_seed=9,
-                               **({"serial_corrupt_rate": rate} if kind == "corrupt" else {"serial_drop_rate": rate}))
+    options = LoggerRigOptions(
+        serial_faults="to_host",
+        serial_seed=9,
+        **({"serial_corrupt_rate": rate} if kind == "corrupt" else {"serial_drop_rate": rate}),
+    )
     payload = bytes((7 * i + 1) % 256 if i % 128 else 10 for i in range(1, 16_385))
     with LoggerRig(options, elf=echo_elf) as rig:
         got = _echo(rig, payload)
@@ -255,8 +273,10 @@ def assert_counts_are_the_truth(rig, t_rig, logged, latch_window_s=3e-6, min_exa
             ok |= rel == truth - np.array(first)
         if bad is None or (~ok.all(axis=1)).sum() < bad.sum():
             bad = ~ok.all(axis=1)
-    assert not bad.any(), (f"{bad.sum()} samples are not the truth (first at {t_rig[bad][0]:.4f} s; at the best "
-                           f"latch delay {lag_s * 1e6:+.2f} us {exact:.4f} of all samples are exact)")
+    assert not bad.any(), (
+        f"{bad.sum()} samples are not the truth (first at {t_rig[bad][0]:.4f} s; at the best "
+        f"latch delay {lag_s * 1e6:+.2f} us {exact:.4f} of all samples are exact)"
+    )
     assert exact > min_exact
 
 
@@ -265,11 +285,13 @@ MOVES_S = 2.6  # the wheels' script below lasts this long
 
 def moving_wheels(start_s: float) -> WheelSet:
     """All three wheels at once, at different speeds and directions, with reversals, from start_s on."""
-    return WheelSet([
-        WheelEncoder(SpeedProfile.trapezoids([(0.8, 7.0), (0.8, -5.0), (0.6, 2.5)], start_s, 0.15), CPR),
-        WheelEncoder(SpeedProfile.trapezoids([(1.0, -6.0), (1.0, 4.0)], start_s + 0.1, 0.2), CPR),
-        WheelEncoder(SpeedProfile.trapezoids([(0.4, 4.0), (0.4, -4.0)] * 3, start_s, 0.1), CPR),
-    ])
+    return WheelSet(
+        [
+            WheelEncoder(SpeedProfile.trapezoids([(0.8, 7.0), (0.8, -5.0), (0.6, 2.5)], start_s, 0.15), CPR),
+            WheelEncoder(SpeedProfile.trapezoids([(1.0, -6.0), (1.0, 4.0)], start_s + 0.1, 0.2), CPR),
+            WheelEncoder(SpeedProfile.trapezoids([(0.4, 4.0), (0.4, -4.0)] * 3, start_s, 0.1), CPR),
+        ]
+    )
 
 
 @pytest.fixture(scope="module", params=["ls7366r", "none"])
@@ -291,8 +313,16 @@ def wheel_trial(logger_firmware, tmp_path_factory, request):
         entry = session.client.entry(started["file"])
         downloaded = session.client.download(started["file"], tmp)
         on_card = card_file(rig, started["file"], tmp)
-    yield {"rig": rig, "started": started, "stopped": stopped, "entry": entry, "download": downloaded,
-           "serial": (tmp / started["file"]).read_bytes(), "card": on_card, **script}
+    yield {
+        "rig": rig,
+        "started": started,
+        "stopped": stopped,
+        "entry": entry,
+        "download": downloaded,
+        "serial": (tmp / started["file"]).read_bytes(),
+        "card": on_card,
+        **script,
+    }
     rig.close()
 
 
@@ -336,8 +366,12 @@ def fast_trial(logger_firmware, tmp_path_factory):
         script = {"run_at_s": t0 + 0.05, "moves_start_s": t0 + 0.3}
         script["moves_end_s"] = script["moves_start_s"] + 1.8
         script["run_off_s"] = script["moves_end_s"] + 0.05
-        rig.wheels = WheelSet([WheelEncoder(SpeedProfile.trapezoids([(1.5, sign * FAST_RAD_S)], script["moves_start_s"],
-                                                                    0.3), CPR) for sign in (1, 1, -1)])
+        rig.wheels = WheelSet(
+            [
+                WheelEncoder(SpeedProfile.trapezoids([(1.5, sign * FAST_RAD_S)], script["moves_start_s"], 0.3), CPR)
+                for sign in (1, 1, -1)
+            ]
+        )
         rig.set_run(1, at_s=script["run_at_s"])
         rig.set_run(0, at_s=script["run_off_s"])
         rig.step_to(script["moves_end_s"] + 0.2)
@@ -360,8 +394,7 @@ def test_counters_count_every_edge_at_1_8_m_s_with_both_imus(fast_trial):
     assert_counts_are_the_truth(rig, t_rig, logged, min_exact=0.6)
     at_rest = t_rig > fast_trial["moves_end_s"]
     assert at_rest.sum() > 20  # and once the wheels stop, every count is exact: not one of the 763,000 edges lost
-    assert np.array_equal(logged[at_rest], np.broadcast_to(rig.wheel_counts_at(fast_trial["moves_end_s"]),
-                                                           logged[at_rest].shape))
+    assert np.array_equal(logged[at_rest], np.broadcast_to(rig.wheel_counts_at(fast_trial["moves_end_s"]), logged[at_rest].shape))
     rate = np.abs(np.diff(logged, axis=0)).max(axis=0) * 200
     assert np.all(rate > 165_000)  # each wheel really ran at over 165,000 edges/s
     assert fast_trial["stopped"]["overruns"] == 0 and log.report.dropped_records == 0
@@ -488,11 +521,12 @@ def test_power_cut_keeps_everything_but_the_last_block(logger_firmware, tmp_path
         block_s = records_per_block / 200
         assert t_rig[-1] <= cut_s and t_rig[-1] > cut_s - 2 * block_s - 0.01  # at most the block in RAM and the one
         logged = np.stack([enc.raw[f"wheel_{n}_counts"] for n in ("fl", "fr", "r")], axis=1).astype(np.int64)
-        assert_counts_are_the_truth(rig, t_rig, logged)                        # being programmed are lost
+        assert_counts_are_the_truth(rig, t_rig, logged)  # being programmed are lost
 
 
-def _fault_trial(tmp_path, fault_options: dict, expected_fault: str, fault_after_s: float | None = 1.0,
-                 stop_after_s: float = 3.0):
+def _fault_trial(
+    tmp_path, fault_options: dict, expected_fault: str, fault_after_s: float | None = 1.0, stop_after_s: float = 3.0
+):
     """A trial with a fault: fault_options for the rig, the fault given as {"what": ...} applied fault_after_s after the
     log has started."""
     what = fault_options.pop("what", None)
@@ -575,8 +609,11 @@ def test_multi_megabyte_download_over_a_noisy_link_is_identical_and_resumes(logg
     for i in range(32_000):
         t = 1000 * i
         a = rng.integers(-32768, 32767, 9)
-        script += [f"enc {t} {i} {-i} {3 * i} {i % 4096} 1", f"imu_head {t + 100} {' '.join(map(str, a))} 3",
-                   f"imu_tail {t + 300} {' '.join(map(str, a[::-1]))} 3"]
+        script += [
+            f"enc {t} {i} {-i} {3 * i} {i % 4096} 1",
+            f"imu_head {t + 100} {' '.join(map(str, a))} 3",
+            f"imu_tail {t + 300} {' '.join(map(str, a[::-1]))} 3",
+        ]
     script.append("close 0")
     sample_logs.write(tool, "\n".join(script) + "\n", tmp_path / "big.bin")
     big = (tmp_path / "big.bin").read_bytes()
@@ -608,8 +645,10 @@ def test_multi_megabyte_download_over_a_noisy_link_is_identical_and_resumes(logg
     assert result.verified and result.resumed_from == len(kept)
     assert counts["to_host_flipped"] + counts["to_host_dropped"] > 5 and result.retransmissions > 0
     fraction = (len(big) - len(kept)) / (emulated_s * 100_000)
-    print(f"\nresumed download: {len(big) - len(kept)} bytes in {emulated_s:.2f} emulated s = {fraction:.0%} of the "
-          f"line rate, {result.retransmissions} chunks re-sent, {result.timeouts} timeouts, link faults {counts}")
+    print(
+        f"\nresumed download: {len(big) - len(kept)} bytes in {emulated_s:.2f} emulated s = {fraction:.0%} of the "
+        f"line rate, {result.retransmissions} chunks re-sent, {result.timeouts} timeouts, link faults {counts}"
+    )
     # The rate is in emulated time (the virtual clock), so it does not depend on the machine; the benchmark measures it.
     assert fraction > 0.5
 
@@ -621,8 +660,10 @@ def test_names_that_are_paths_are_refused_on_both_sides(logger_firmware, tmp_pat
         for bad in ("../LOG00001.BIN", "/etc/passwd", ".."):
             with pytest.raises(UnsafeNameError):
                 client.download(bad, tmp_path)
-        for line, message in ((b"read ../x 0 16", "'../x' is not a name (1..15 of A-Z a-z 0-9 . _ -)"),
-                              (b"read LOG00001.BIN 0", "usage: read FILE OFFSET LENGTH")):
+        for line, message in (
+            (b"read ../x 0 16", "'../x' is not a name (1..15 of A-Z a-z 0-9 . _ -)"),
+            (b"read LOG00001.BIN 0", "usage: read FILE OFFSET LENGTH"),
+        ):
             client.line.write_line(line)  # a plain request straight to the firmware
             reply = client.poll(2.0)
             while reply is not None and not (hasattr(reply, "ok") and reply.seq is None):
@@ -647,14 +688,22 @@ def test_an_absent_imu_is_reported(logger_firmware):
 def test_cli_trial_and_download_on_a_kept_card(logger_firmware, tmp_path):
     card = tmp_path / "card.img"
     rig_set = ["--rig", "virtual", "--rig-set", f"card_image={card}", "--rig-set", "wheel_fl_rad_s=2"]
-    run = subprocess.run([LANDFISH, "logger", "start", "CLI1", "--seconds", "1.5", "--file-mb", "1", *rig_set, "--json"],
-                         capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [LANDFISH, "logger", "start", "CLI1", "--seconds", "1.5", "--file-mb", "1", *rig_set, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     stopped = json.loads(run.stdout)["stop"]
     ls = subprocess.run([LANDFISH, "logger", "ls", *rig_set], capture_output=True, text=True, timeout=600)
     assert ls.returncode == 0 and stopped["file"] in ls.stdout and "complete" in ls.stdout
-    got = subprocess.run([LANDFISH, "logs", "download", "--all", "--out", str(tmp_path / "out"), *rig_set],
-                         capture_output=True, text=True, timeout=600)
+    got = subprocess.run(
+        [LANDFISH, "logs", "download", "--all", "--out", str(tmp_path / "out"), *rig_set],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert got.returncode == 0, got.stderr
     assert "verified end to end" in got.stdout
     log = parse_log((tmp_path / "out" / stopped["file"]).read_bytes())

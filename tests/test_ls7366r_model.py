@@ -75,8 +75,8 @@ def test_x1_x2_x4_divide_and_do_not_drift_when_dithering(counter, mode, divisor)
 def test_index_latches_cntr_into_otr_on_its_falling_edge_only(counter):
     setup(counter)
     walk(counter, np.arange(0, 1000))
-    counter.index(0, 100 + 300)   # asserted (active low) at count 300
-    counter.index(1, 100 + 600)   # released: no latch
+    counter.index(0, 100 + 300)  # asserted (active low) at count 300
+    counter.index(1, 100 + 600)  # released: no latch
     regs = counter.registers(100 + 999)
     assert regs.otr == 300 and regs.cntr == 999 and regs.str & STR_IDX
     assert counter.transaction(bytes([RD | OTR, 0, 0]), 2000) == b"\xff\x01\x2c"  # 300, MSB first

@@ -19,8 +19,9 @@ def constant_phi(phi_rad, duration_s):
 
 def energy(run, params):
     p = params.model_vector()
-    return np.array([rhs.kinetic_energy(a, b, c, d, p) for a, b, c, d in
-                     zip(run.theta_rad, run.u_m_s, run.phi_rad, run.phid_rad_s)])
+    return np.array(
+        [rhs.kinetic_energy(a, b, c, d, p) for a, b, c, d in zip(run.theta_rad, run.u_m_s, run.phi_rad, run.phid_rad_s)]
+    )
 
 
 def test_constant_phi_lossless_keeps_speed_energy_and_circles(lossless):

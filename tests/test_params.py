@@ -33,15 +33,18 @@ def test_file_and_set_overrides_apply_in_order(tmp_path):
     assert p.model_vector()[MODEL_PARAM_ORDER.index("c1")] == 1.5
 
 
-@pytest.mark.parametrize("override, message", [
-    ("mass=3", "unknown parameter 'mass'"),
-    ("m1=-1", "'m1' in --set must be > 0 kg"),
-    ("c1=abc", "'abc' is not a number"),
-    ("c1", "NAME=VALUE"),
-    ("wheel_counts_per_rev=10.5", "positive whole number"),
-    ("mu_k=-0.1", "must be >= 0"),
-    ("g=inf", "finite"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("mass=3", "unknown parameter 'mass'"),
+        ("m1=-1", "'m1' in --set must be > 0 kg"),
+        ("c1=abc", "'abc' is not a number"),
+        ("c1", "NAME=VALUE"),
+        ("wheel_counts_per_rev=10.5", "positive whole number"),
+        ("mu_k=-0.1", "must be >= 0"),
+        ("g=inf", "finite"),
+    ],
+)
 def test_bad_overrides_are_refused_with_a_clear_message(override, message):
     with pytest.raises(ParameterError, match=message.replace("(", r"\(")):
         load_params(overrides=[override])

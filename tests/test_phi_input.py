@@ -42,9 +42,15 @@ def test_sampled_csv_reproduces_the_sine(tmp_path):
         phi.evaluate(np.array([6.0]))
 
 
-@pytest.mark.parametrize("text, message", [("time,angle\n0,0\n", "columns 't'"), ("t,phi\n0,a\n1,2\n", "must be a number"),
-                                           ("t,phi\n0,0\n2,0\n1,0\n3,0\n4,0\n", "strictly increasing"),
-                                           ("t,phi\n0,0\n1,0\n", "at least 4")])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("time,angle\n0,0\n", "columns 't'"),
+        ("t,phi\n0,a\n1,2\n", "must be a number"),
+        ("t,phi\n0,0\n2,0\n1,0\n3,0\n4,0\n", "strictly increasing"),
+        ("t,phi\n0,0\n1,0\n", "at least 4"),
+    ],
+)
 def test_bad_csv_is_refused(tmp_path, text, message):
     path = tmp_path / "phi.csv"
     path.write_text(text)
@@ -52,9 +58,14 @@ def test_bad_csv_is_refused(tmp_path, text, message):
         read_phi_csv(path)
 
 
-@pytest.mark.parametrize("kwargs, message", [({"amp_rad": 2.0, "freq_hz": 1.0}, "below 90"),
-                                             ({"amp_rad": 0.1, "freq_hz": 0.0}, "frequency"),
-                                             ({"amp_rad": 0.1, "freq_hz": 1.0, "ramp_s": -1}, "ramp")])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"amp_rad": 2.0, "freq_hz": 1.0}, "below 90"),
+        ({"amp_rad": 0.1, "freq_hz": 0.0}, "frequency"),
+        ({"amp_rad": 0.1, "freq_hz": 1.0, "ramp_s": -1}, "ramp"),
+    ],
+)
 def test_bad_sine_is_refused(kwargs, message):
     with pytest.raises(InputError, match=message):
         SinePhi(**kwargs)

@@ -14,7 +14,7 @@ from hil_sim.plant.gearmotor import DEFAULT_COULOMB_NM, DEFAULT_VISCOUS_NMS, POL
 from hil_sim.plant.tail_drive import drive_rhs
 
 STALL_NM = 21 * 0.0980665
-SPUR = 95 / 35          # tail turns per gearbox-output turn, inverted
+SPUR = 95 / 35  # tail turns per gearbox-output turn, inverted
 RAD_S_TO_RPM = 60 / (2 * math.pi)
 WIDE = {"stop_pos_deg": 170.0, "stop_neg_deg": -170.0, "joint_damping_nms": 0.0}
 
@@ -32,7 +32,7 @@ def test_datasheet_constants():
     m = motor_constants()
     assert m.resistance_ohm == pytest.approx(12 / 5.5)
     assert m.ke_v_s_rad == pytest.approx((12 - 0.2 * 12 / 5.5) / (200 * 50 / RAD_S_TO_RPM))
-    assert m.kt_nm_a == pytest.approx(m.ke_v_s_rad, rel=0.005)   # eta = 0.68 makes Kt = Ke
+    assert m.kt_nm_a == pytest.approx(m.ke_v_s_rad, rel=0.005)  # eta = 0.68 makes Kt = Ke
     assert m.steady_output_torque_nm(12.0, 0.0, DEFAULT_COULOMB_NM, DEFAULT_VISCOUS_NMS) == pytest.approx(STALL_NM)
     no_load = POLOLU_4753.no_load_rpm / RAD_S_TO_RPM
     assert m.steady_output_torque_nm(12.0, no_load, DEFAULT_COULOMB_NM, DEFAULT_VISCOUS_NMS) == pytest.approx(0, abs=1e-9)
@@ -61,12 +61,13 @@ def test_brake_decelerates_faster_than_coast():
         plant = bench(start_phi_deg=-165.0, **WIDE)
         run(plant, 0.3, 1.0, True, False)
         return plant
+
     w0 = spun_up().step(1e-3, 1.0, True, False).phid_rad_s
-    braked = run(spun_up(), 0.1, 0.0, True, True)        # brake to VCC: winding shorted
-    coasted = run(spun_up(), 0.1, 0.0, False, False)     # brake to GND at duty 0: a coast
+    braked = run(spun_up(), 0.1, 0.0, True, True)  # brake to VCC: winding shorted
+    coasted = run(spun_up(), 0.1, 0.0, False, False)  # brake to GND at duty 0: a coast
     assert abs(braked[-1].phid_rad_s) < 0.3 * w0
     assert braked[0].current_a < -3.0 and braked[-1].cs_v == 0.0
-    assert 0.3 * w0 < coasted[-1].phid_rad_s < 0.97 * w0      # friction alone
+    assert 0.3 * w0 < coasted[-1].phid_rad_s < 0.97 * w0  # friction alone
     assert coasted[-1].current_a == 0.0
     assert run(spun_up(), 0.1, 0.0, True, False, en=False)[-1].phid_rad_s == pytest.approx(coasted[-1].phid_rad_s)
 
@@ -81,7 +82,7 @@ def test_driver_truth_table():
     # Duty below the back-EMF: the low-side PWM cannot carry reverse current; a synchronous bridge can.
     assert drv.current_a(0.1, True, False, emf, r) == 0.0
     assert Vnh5019(ideal_bridge=True).current_a(0.1, True, False, emf, r) == pytest.approx(-0.9)
-    assert drv.current_a(1.0, True, False, 13.0, r) == pytest.approx(-0.5)   # back-driven past full speed
+    assert drv.current_a(1.0, True, False, 13.0, r) == pytest.approx(-0.5)  # back-driven past full speed
     assert Vnh5019(current_limit_a=2.0).current_a(1.0, True, False, 0.0, r) == 2.0
     assert drv.cs_v(True, False, 5.0) == pytest.approx(0.7) and drv.cs_v(True, True, -5.0) == 0.0
     with pytest.raises(InputError):
@@ -105,15 +106,16 @@ def test_friction_asymmetry_changes_speed_by_direction():
     def speed(asymmetry, forward):
         plant = bench(friction_asymmetry=asymmetry, start_phi_deg=-165.0 if forward else 165.0, **WIDE)
         return abs(run(plant, 0.4, 0.2, forward, not forward)[-1].phid_rad_s)
+
     assert speed(0.0, True) == pytest.approx(speed(0.0, False), rel=1e-9)
     fwd, back = speed(0.5, True), speed(0.5, False)
-    assert back > 1.08 * fwd        # more Coulomb friction turning forward
+    assert back > 1.08 * fwd  # more Coulomb friction turning forward
 
 
 def test_counts_per_tail_revolution():
     plant = TailDrivePlant()
     assert plant.counts_per_tail_rev == pytest.approx(64 * 50 * 95 / 35)
-    assert angle_counts(7 * 2 * math.pi * plant.total_ratio, 64) == 60800    # 7 tail turns, exactly
+    assert angle_counts(7 * 2 * math.pi * plant.total_ratio, 64) == 60800  # 7 tail turns, exactly
     assert angle_counts(-7 * 2 * math.pi * plant.total_ratio, 64) == -60800
 
 
@@ -150,7 +152,7 @@ def test_disconnected_encoder_gives_no_edges():
     plant = bench(encoder_disconnected=True)
     outs = run(plant, 0.2, 1.0, True, False)
     assert all(o.edges == () and (o.encoder_a, o.encoder_b) == (1, 1) for o in outs)
-    assert outs[-1].motor_counts > 100    # the shaft still turns: counts are truth
+    assert outs[-1].motor_counts > 100  # the shaft still turns: counts are truth
 
 
 def test_seized_motor_holds_the_tail():
@@ -163,7 +165,7 @@ def flight_energies(plant, steps):
     """Kinetic energy per step, split into runs of steps with no stop contact."""
     runs, run_ = [], []
     for _ in range(steps):
-        out = plant.step(1e-3, 0.0, False, False, en=False)     # driver outputs high-impedance
+        out = plant.step(1e-3, 0.0, False, False, en=False)  # driver outputs high-impedance
         if out.stop_torque_nm == 0.0:
             run_.append(plant.kinetic_energy_j())
         elif run_:
@@ -173,24 +175,29 @@ def flight_energies(plant, steps):
 
 @pytest.mark.parametrize("damping_ratio", [0.0, 0.5])
 def test_bench_energy_is_conserved_without_supply_and_friction(damping_ratio):
-    plant = bench(supply_v=0.0, coulomb_nm=0.0, viscous_nms=0.0, joint_damping_nms=0.0, start_phi_deg=-35.0,
-                  stop_damping_ratio=damping_ratio)
-    plant._state[5] = 3.0     # a tail swinging at 3 rad/s
+    plant = bench(
+        supply_v=0.0,
+        coulomb_nm=0.0,
+        viscous_nms=0.0,
+        joint_damping_nms=0.0,
+        start_phi_deg=-35.0,
+        stop_damping_ratio=damping_ratio,
+    )
+    plant._state[5] = 3.0  # a tail swinging at 3 rad/s
     e0 = 0.5 * (plant.tail_inertia_kgm2 + plant.reflected_inertia_kgm2) * 9.0
     runs = flight_energies(plant, 1000)
     assert len(runs) >= 2
-    for energies in runs:       # between the stops: conserved
+    for energies in runs:  # between the stops: conserved
         assert np.max(np.abs(energies / energies[0] - 1)) < 1e-9
     starts = np.array([r[0] for r in runs]) / e0
-    if damping_ratio == 0.0:    # elastic penalty contact: the RK4 error at the contact's kink is small
+    if damping_ratio == 0.0:  # elastic penalty contact: the RK4 error at the contact's kink is small
         assert np.max(np.abs(starts - 1)) < 1e-3
-    else:                       # restitution about 0.3: a bounce keeps about 9 % of the energy
+    else:  # restitution about 0.3: a bounce keeps about 9 % of the energy
         assert starts[0] == pytest.approx(1.0) and 0.05 < starts[1] < 0.15
 
 
 def test_landfish_energy_is_conserved_when_lossless(lossless):
-    params = TailDriveParams(load="landfish", coulomb_nm=0.0, viscous_nms=0.0, joint_damping_nms=0.0,
-                             stop_damping_ratio=0.0)
+    params = TailDriveParams(load="landfish", coulomb_nm=0.0, viscous_nms=0.0, joint_damping_nms=0.0, stop_damping_ratio=0.0)
     plant = TailDrivePlant(params, lossless)
     plant._state[5] = 2.0
     e0 = plant.kinetic_energy_j()
@@ -204,7 +211,7 @@ def test_landfish_coupling_matches_form_b(params):
     plant = TailDrivePlant(TailDriveParams(load="landfish"), params)
     state = np.array([0.1, 0.2, 0.3, 0.25, 0.4, -1.5])
     d = drive_rhs(state, 1, 1, 0.7, plant._c, plant._p)
-    tau = d[7] + d[8] - plant.params.joint_damping_nms * state[5]     # gear + stop - joint damping
+    tau = d[7] + d[8] - plant.params.joint_damping_nms * state[5]  # gear + stop - joint damping
     udot, phidd = torque_accel(state[2], state[3], state[4], state[5], tau, plant._p)
     assert (d[3], d[5]) == pytest.approx((udot, phidd), rel=1e-12)
 
@@ -224,18 +231,27 @@ def test_landfish_swims_forward_and_rests_at_zero_duty():
 def test_deterministic():
     def trace():
         plant = bench()
-        return [(o.phi_rad, o.motor_counts, o.edges) for o in (plant.step(3e-4, 0.8, k % 7 < 4, k % 7 >= 4)
-                                                               for k in range(300))]
+        return [(o.phi_rad, o.motor_counts, o.edges) for o in (plant.step(3e-4, 0.8, k % 7 < 4, k % 7 >= 4) for k in range(300))]
+
     assert trace() == trace()
 
 
 def test_overrides_are_validated():
     p = TailDriveParams().with_overrides({"stop_pos_deg": 41, "stop_neg_deg": -37.0, "motor_seized": True})
     assert (p.stop_pos_deg, p.stop_neg_deg, p.motor_seized) == (41.0, -37.0, True)
-    bad = [{"stop_pos": 41.0}, {"stop_pos_deg": -38.0, "stop_neg_deg": -37.0}, {"stop_pos_deg": 10.0, "stop_neg_deg": 10.0},
-           {"load": "water"}, {"coulomb_nm": -1e-3}, {"friction_asymmetry": 1.0}, {"supply_v": float("nan")},
-           {"encoder_disconnected": "yes"}, {"start_phi_deg": 50.0}, {"gearbox_efficiency": 0.0},
-           {"load": "landfish", "stop_pos_deg": 120.0}]
+    bad = [
+        {"stop_pos": 41.0},
+        {"stop_pos_deg": -38.0, "stop_neg_deg": -37.0},
+        {"stop_pos_deg": 10.0, "stop_neg_deg": 10.0},
+        {"load": "water"},
+        {"coulomb_nm": -1e-3},
+        {"friction_asymmetry": 1.0},
+        {"supply_v": float("nan")},
+        {"encoder_disconnected": "yes"},
+        {"start_phi_deg": 50.0},
+        {"gearbox_efficiency": 0.0},
+        {"load": "landfish", "stop_pos_deg": 120.0},
+    ]
     for values in bad:
         with pytest.raises(ParameterError):
             TailDriveParams().with_overrides(values)

@@ -29,8 +29,9 @@ def test_trajectory_figure_writes_valid_png_in_new_folder(tmp_path):
     t = np.linspace(0, 10, 1001)
     phi = np.radians(30) * np.sin(2 * np.pi * 0.5 * t)
     theta = 0.1 * np.sin(2 * np.pi * 0.5 * t)
-    out = plots.trajectory_figure(tmp_path / "a" / "b" / "traj.png", t, 0.05 * t, 0.01 * np.sin(t), theta, phi,
-                                  0.1, 0.12, title="test run", every_s=2.0)
+    out = plots.trajectory_figure(
+        tmp_path / "a" / "b" / "traj.png", t, 0.05 * t, 0.01 * np.sin(t), theta, phi, 0.1, 0.12, title="test run", every_s=2.0
+    )
     assert out == tmp_path / "a" / "b" / "traj.png"
     _assert_png(out)
     assert plt.get_fignums() == []  # figure closed

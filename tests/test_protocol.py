@@ -149,7 +149,7 @@ def _check_message(vec, decoded):
             assert isinstance(decoded, Notice) and decoded.kind == message.name
             got = decoded.fields
         # The struct holds exact values; the text carries the field's decimals.
-        tolerance = {f.host_name: 0.5 * 10.0 ** -f.decimals if f.type == "float" else 1e-9 for f in message.fields}
+        tolerance = {f.host_name: 0.5 * 10.0**-f.decimals if f.type == "float" else 1e-9 for f in message.fields}
         assert got.keys() == expected.keys()
         for key, value in expected.items():
             assert got[key] == (pytest.approx(value, abs=tolerance[key]) if isinstance(value, float) else value), key
@@ -228,9 +228,18 @@ def test_format_vectors_read_back(vec):
 def test_spec_tables():
     assert protocol.ERRORS[0] == "OK" and protocol.FAULTS[0] == "NONE"
     assert set(protocol.STATES) == {"IDLE", "CALIBRATING", "READY", "RUNNING", "STOPPING", "FAULT"}
-    assert set(protocol.FAULTS) == {"NONE", "ENCODER_DISCONNECTED", "STOP_NOT_FOUND_POS", "STOP_NOT_FOUND_NEG",
-                                    "SPAN_TOO_SMALL", "SPAN_TOO_LARGE", "STALL_DURING_RUN", "CENTER_NOT_REACHED",
-                                    "TRACKING_ERROR", "MOTOR_SEIZED"}
+    assert set(protocol.FAULTS) == {
+        "NONE",
+        "ENCODER_DISCONNECTED",
+        "STOP_NOT_FOUND_POS",
+        "STOP_NOT_FOUND_NEG",
+        "SPAN_TOO_SMALL",
+        "SPAN_TOO_LARGE",
+        "STALL_DURING_RUN",
+        "CENTER_NOT_REACHED",
+        "TRACKING_ERROR",
+        "MOTOR_SEIZED",
+    }
     assert list(COMMANDS) == ["help", "id", "status", "get", "set", "save", "calibrate", "run", "stop", "telemetry"]
     assert SPEC.baud == 250000
     assert (PARAMS["amp_deg"].default, PARAMS["amp_deg"].min, PARAMS["amp_deg"].max) == (25, 0, 38)
@@ -273,9 +282,15 @@ def test_out_of_range_values_are_refused_before_sending(text):
 def test_parameter_checks():
     assert PARAMS["amp_deg"].check(30) == 30.0
     assert PARAMS["track_err_time_ms"].check(250.0) == 250
-    for param, value, error in [("amp_deg", 38.01, "OUT_OF_RANGE"), ("amp_deg", -0.1, "OUT_OF_RANGE"),
-                                ("track_err_time_ms", 2.5, "BAD_ARG"), ("kp", math.nan, "BAD_ARG"),
-                                ("kp", math.inf, "BAD_ARG"), ("kp", "3", "BAD_ARG"), ("kp", True, "BAD_ARG")]:
+    for param, value, error in [
+        ("amp_deg", 38.01, "OUT_OF_RANGE"),
+        ("amp_deg", -0.1, "OUT_OF_RANGE"),
+        ("track_err_time_ms", 2.5, "BAD_ARG"),
+        ("kp", math.nan, "BAD_ARG"),
+        ("kp", math.inf, "BAD_ARG"),
+        ("kp", "3", "BAD_ARG"),
+        ("kp", True, "BAD_ARG"),
+    ]:
         with pytest.raises(ProtocolError) as caught:
             PARAMS[param].check(value)
         assert caught.value.error == error, (param, value)
@@ -286,9 +301,13 @@ def test_build_request_formats_and_checks():
     assert build_request(None, "telemetry", 50) == b"telemetry 50\n"
     assert build_request(1, "set", "beta_rad", 1e-5) == encode_request(1, "set beta_rad 1e-05")
     assert build_request(2, "get") == encode_request(2, "get")
-    for args, error in [(("fly",), "UNKNOWN_COMMAND"), (("set", "ampdeg", 3), "UNKNOWN_PARAM"),
-                        (("set", "amp_deg"), "BAD_ARG"), (("set", "track_err_time_ms", 2.5), "BAD_ARG"),
-                        (("get", "x" * 60), "TOO_LONG")]:
+    for args, error in [
+        (("fly",), "UNKNOWN_COMMAND"),
+        (("set", "ampdeg", 3), "UNKNOWN_PARAM"),
+        (("set", "amp_deg"), "BAD_ARG"),
+        (("set", "track_err_time_ms", 2.5), "BAD_ARG"),
+        (("get", "x" * 60), "TOO_LONG"),
+    ]:
         with pytest.raises(ProtocolError) as caught:
             build_request(4, *args)
         assert caught.value.error == error, args
@@ -330,17 +349,22 @@ def test_other_board_or_rig_is_refused():
 
 def test_broken_spec_is_refused(tmp_path):
     common_path = protocol.SPEC_DIR / "common_protocol.toml"
-    files = {"drive": protocol.SPEC_PATH.read_text(), "common": common_path.read_text(),
-             "logger": protocol.LOGGER_SPEC_PATH.read_text()}
-    cases = [("drive", "default = 25.0", "default = 40.0"),
-             ("common", "code = 2\nname = \"BAD_FRAME\"", "code = 7\nname = \"BAD_FRAME\""),
-             ("drive", 'states = ["READY"]', 'states = ["READY", "NAPPING"]'),
-             ("drive", 'type = "u32"', 'type = "u64"'),
-             ("logger", 'args = ["WORD", "UINT", "UINT"]', 'args = ["UINT", "WORD"]'),
-             ("logger", "word_max = 15", "word_max = 0"),
-             ("logger", 'labels = ["FILE", "OFFSET", "LENGTH"]', 'labels = ["FILE", "OFFSET"]'),
-             ("logger", 'labels = ["FILE"]', 'labels = ["file"]'),
-             ("logger", "code = 11\nname = \"NO_CARD\"", "code = 12\nname = \"NO_CARD\"")]
+    files = {
+        "drive": protocol.SPEC_PATH.read_text(),
+        "common": common_path.read_text(),
+        "logger": protocol.LOGGER_SPEC_PATH.read_text(),
+    }
+    cases = [
+        ("drive", "default = 25.0", "default = 40.0"),
+        ("common", 'code = 2\nname = "BAD_FRAME"', 'code = 7\nname = "BAD_FRAME"'),
+        ("drive", 'states = ["READY"]', 'states = ["READY", "NAPPING"]'),
+        ("drive", 'type = "u32"', 'type = "u64"'),
+        ("logger", 'args = ["WORD", "UINT", "UINT"]', 'args = ["UINT", "WORD"]'),
+        ("logger", "word_max = 15", "word_max = 0"),
+        ("logger", 'labels = ["FILE", "OFFSET", "LENGTH"]', 'labels = ["FILE", "OFFSET"]'),
+        ("logger", 'labels = ["FILE"]', 'labels = ["file"]'),
+        ("logger", 'code = 11\nname = "NO_CARD"', 'code = 12\nname = "NO_CARD"'),
+    ]
     for which, old, new in cases:
         assert old in files[which], (which, old)
         texts = dict(files, **{which: files[which].replace(old, new, 1)})
@@ -475,12 +499,17 @@ def write_vectors_header(path: Path) -> None:
     out.append("};")
     for i, v in enumerate(VECTORS["lines"]):
         out.append(f"static const VecEvent VEC_LINE_EVENTS_{i}[] = {{")
-        out += [f"    {{{'PROTO_LINE_TOO_LONG' if e['event'] == 'too_long' else 'PROTO_LINE_READY'}, {s(e['text'])}, "
-                f"{'true' if e['framed'] else 'false'}}}," for e in v["events"]]
+        out += [
+            f"    {{{'PROTO_LINE_TOO_LONG' if e['event'] == 'too_long' else 'PROTO_LINE_READY'}, {s(e['text'])}, "
+            f"{'true' if e['framed'] else 'false'}}},"
+            for e in v["events"]
+        ]
         out.append("};")
     out.append("static const VecLine VEC_LINES[] = {")
-    out += [f"    {{{_c_string(v['name'])}, {s(v['bytes'])}, {v['line_max']}, VEC_LINE_EVENTS_{i}, {len(v['events'])}}},"
-            for i, v in enumerate(VECTORS["lines"])]
+    out += [
+        f"    {{{_c_string(v['name'])}, {s(v['bytes'])}, {v['line_max']}, VEC_LINE_EVENTS_{i}, {len(v['events'])}}},"
+        for i, v in enumerate(VECTORS["lines"])
+    ]
     out.append("};")
     out.append("static const VecRequest VEC_REQUESTS[] = {")
     for v in VECTORS["requests"]:
@@ -488,26 +517,36 @@ def write_vectors_header(path: Path) -> None:
         param = f"PROTO_PARAM_{v['param'].upper()}" if v.get("param") else "PROTO_PARAM_NONE"
         value = v.get("value")
         state = f"PROTO_STATE_{v['state']}" if v.get("state") else "-1"
-        out.append(f"    {{{_c_string(v['name'])}, {s(v['bytes'])}, PROTO_ERR_{v['error']}, {_c_seq(v['seq'])}, {cmd}, {param}, "
-                   f"{'false' if value is None else 'true'}, {_c_float(value or 0)}, {state}, {s(v.get('reply', ''))}}},")
+        out.append(
+            f"    {{{_c_string(v['name'])}, {s(v['bytes'])}, PROTO_ERR_{v['error']}, {_c_seq(v['seq'])}, {cmd}, {param}, "
+            f"{'false' if value is None else 'true'}, {_c_float(value or 0)}, {state}, {s(v.get('reply', ''))}}},"
+        )
     out.append("};")
     out += [_c_build(i, v) for i, v in enumerate(VECTORS["messages"])]
     out.append("static const VecMessage VEC_MESSAGES[] = {")
-    out += [f"    {{{_c_string(v['name'])}, {_c_seq(v['seq'])}, vec_build_{i}, {s(v['bytes'])}}},"
-            for i, v in enumerate(VECTORS["messages"])]
+    out += [
+        f"    {{{_c_string(v['name'])}, {_c_seq(v['seq'])}, vec_build_{i}, {s(v['bytes'])}}},"
+        for i, v in enumerate(VECTORS["messages"])
+    ]
     out.append("};")
     out.append("static const VecFrame VEC_FRAMES[] = {")
     results = {"OK": "PROTO_FRAME_OK", "BAD": "PROTO_FRAME_BAD", "BAD_CRC": "PROTO_FRAME_BAD_CRC"}
-    out += [f"    {{{_c_string(v['name'])}, {s(v['bytes'])}, {results[v['frame']]}, {_c_seq(v['seq'])}, "
-            f"{s(v['payload'] or '')}}}," for v in VECTORS["frames"]]
+    out += [
+        f"    {{{_c_string(v['name'])}, {s(v['bytes'])}, {results[v['frame']]}, {_c_seq(v['seq'])}, {s(v['payload'] or '')}}},"
+        for v in VECTORS["frames"]
+    ]
     out.append("};")
     out.append("static const VecFloat VEC_FLOATS[] = {")
-    out += [f"    {{{_c_string(v['text'])}, {'false' if v['value'] is None else 'true'}, {_c_float(v['value'] or 0)}}},"
-            for v in VECTORS["floats"]]
+    out += [
+        f"    {{{_c_string(v['text'])}, {'false' if v['value'] is None else 'true'}, {_c_float(v['value'] or 0)}}},"
+        for v in VECTORS["floats"]
+    ]
     out.append("};")
     out.append("static const VecInt VEC_INTS[] = {")
-    out += [f"    {{{_c_string(v['text'])}, {'false' if v['value'] is None else 'true'}, "
-            f"static_cast<int32_t>({v['value'] or 0}LL)}}," for v in VECTORS["ints"]]
+    out += [
+        f"    {{{_c_string(v['text'])}, {'false' if v['value'] is None else 'true'}, static_cast<int32_t>({v['value'] or 0}LL)}},"
+        for v in VECTORS["ints"]
+    ]
     out.append("};")
     out.append("static const VecFormat VEC_FORMATS[] = {")
     out += [f"    {{{_c_float(v['value'])}, {v['decimals']}, {_c_string(v['text'])}}}," for v in VECTORS["formats"]]
@@ -533,8 +572,21 @@ def cpp_tests(tmp_path_factory):
     write_vectors_header(build / "proto_vectors.h")
     exe = build / "test_proto"
     sanitize = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
-    _run(["g++", *CPP_FLAGS, "-O1", "-g", *sanitize, f"-I{PROTO_DIR}", f"-I{build}", str(TEST_CPP),
-          *map(str, sorted(PROTO_DIR.glob("*.cpp"))), "-o", str(exe)])
+    _run(
+        [
+            "g++",
+            *CPP_FLAGS,
+            "-O1",
+            "-g",
+            *sanitize,
+            f"-I{PROTO_DIR}",
+            f"-I{build}",
+            str(TEST_CPP),
+            *map(str, sorted(PROTO_DIR.glob("*.cpp"))),
+            "-o",
+            str(exe),
+        ]
+    )
     return exe
 
 
@@ -572,15 +624,19 @@ def test_logger_requests_build_and_read_back():
 
 
 def _write_logger_vectors_header(path: Path) -> None:
-    out = ["// Written by tests/test_protocol.py from firmware/protocol/vectors.json for one test run.",
-           "static const VecLoggerRequest VEC_LOGGER_REQUESTS[] = {"]
+    out = [
+        "// Written by tests/test_protocol.py from firmware/protocol/vectors.json for one test run.",
+        "static const VecLoggerRequest VEC_LOGGER_REQUESTS[] = {",
+    ]
     for v in VECTORS["logger_requests"]:
         cmd = f"PROTO_CMD_{v['command'].upper()}" if v.get("command") else "PROTO_CMD_NONE"
         word = _c_string(v["word"]) if v.get("word") else "NULL"
         uints = (v["uints"] + [0, 0])[:2]
         reply = _c_string(v["reply"]) if v.get("reply") else "NULL"
-        out.append(f"    {{{_c_string(v['name'])}, {_c_string(v['bytes'])}, {len(_bytes(v['bytes']))}, PROTO_ERR_{v['error']}, "
-                   f"{cmd}, {word}, {len(v['uints'])}, {{{uints[0]}u, {uints[1]}u}}, {reply}}},")
+        out.append(
+            f"    {{{_c_string(v['name'])}, {_c_string(v['bytes'])}, {len(_bytes(v['bytes']))}, PROTO_ERR_{v['error']}, "
+            f"{cmd}, {word}, {len(v['uints'])}, {{{uints[0]}u, {uints[1]}u}}, {reply}}},"
+        )
     out.append("};")
     path.write_text("\n".join(out) + "\n")
 
@@ -590,9 +646,23 @@ def test_cpp_codec_built_for_the_logger_passes_its_vectors(tmp_path):
         pytest.fail("missing toolchain (run tools/setup_debian.sh): needs g++")
     _write_logger_vectors_header(tmp_path / "logger_vectors.h")
     exe = tmp_path / "test_logger_requests"
-    _run(["g++", *CPP_FLAGS, "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-          "-DPROTO_SPEC_LOGGER", f"-I{PROTO_DIR}", f"-I{tmp_path}", str(TEST_CPP.with_name("test_logger_requests.cpp")),
-          *map(str, sorted(PROTO_DIR.glob("*.cpp"))), "-o", str(exe)])
+    _run(
+        [
+            "g++",
+            *CPP_FLAGS,
+            "-O1",
+            "-g",
+            "-fsanitize=address,undefined",
+            "-fno-sanitize-recover=all",
+            "-DPROTO_SPEC_LOGGER",
+            f"-I{PROTO_DIR}",
+            f"-I{tmp_path}",
+            str(TEST_CPP.with_name("test_logger_requests.cpp")),
+            *map(str, sorted(PROTO_DIR.glob("*.cpp"))),
+            "-o",
+            str(exe),
+        ]
+    )
     result = _run([str(exe)])
     assert "Status: SUCCESS" in result.stdout
 
@@ -601,16 +671,29 @@ def test_vectors_header_escapes_bytes(tmp_path):
     assert _c_string('a"\\?\x00\xff\n') == '"a\\042\\134\\077\\000\\377\\012"'
 
 
-@pytest.mark.parametrize("mcu, spec_flags", [("atmega328p", []), ("atmega2560", []),
-                                             ("atmega2560", ["-DPROTO_SPEC_LOGGER"])])
+@pytest.mark.parametrize("mcu, spec_flags", [("atmega328p", []), ("atmega2560", []), ("atmega2560", ["-DPROTO_SPEC_LOGGER"])])
 def test_codec_builds_for_the_avr_and_keeps_tables_in_flash(mcu, spec_flags, tmp_path):
     if shutil.which("avr-g++") is None:
         pytest.fail("missing toolchain (run tools/setup_debian.sh): needs avr-g++ (Debian: gcc-avr avr-libc)")
     ram = {}
     for source in sorted(PROTO_DIR.glob("*.cpp")):
         obj = tmp_path / (source.stem + ".o")
-        _run(["avr-g++", f"-mmcu={mcu}", "-Os", "-std=gnu++11", "-Wall", "-Wextra", "-Werror", *spec_flags, "-c",
-              str(source), "-o", str(obj)])
+        _run(
+            [
+                "avr-g++",
+                f"-mmcu={mcu}",
+                "-Os",
+                "-std=gnu++11",
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                *spec_flags,
+                "-c",
+                str(source),
+                "-o",
+                str(obj),
+            ]
+        )
         sizes = _run(["avr-size", "-A", str(obj)]).stdout
         # On the AVR .data, .bss and .rodata all take RAM; flash tables are in .progmem.*.
         ram[source.name] = sum(int(m.group(2)) for m in re.finditer(r"^(\.data|\.bss|\.rodata\S*)\s+(\d+)", sizes, re.M))
@@ -627,14 +710,36 @@ def test_codec_on_the_emulated_atmega328p(tmp_path):
     if shutil.which("avr-g++") is None or shutil.which("simavr") is None:
         pytest.fail("missing toolchain (run tools/setup_debian.sh): needs avr-g++ and simavr (Debian: gcc-avr avr-libc simavr)")
     elf = tmp_path / "avr_smoke.elf"
-    _run(["avr-g++", "-mmcu=atmega328p", "-Os", "-std=gnu++11", "-Wall", "-Wextra", "-Werror", f"-I{PROTO_DIR}",
-          str(AVR_SMOKE), *map(str, sorted(PROTO_DIR.glob("*.cpp"))), "-o", str(elf)])
-    result = subprocess.run(["simavr", "-m", "atmega328p", "-f", "16000000", str(elf)], capture_output=True, text=True,
-                            timeout=60)
+    _run(
+        [
+            "avr-g++",
+            "-mmcu=atmega328p",
+            "-Os",
+            "-std=gnu++11",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            f"-I{PROTO_DIR}",
+            str(AVR_SMOKE),
+            *map(str, sorted(PROTO_DIR.glob("*.cpp"))),
+            "-o",
+            str(elf),
+        ]
+    )
+    result = subprocess.run(
+        ["simavr", "-m", "atmega328p", "-f", "16000000", str(elf)], capture_output=True, text=True, timeout=60
+    )
     # simavr prints each UART line in colour, with the newline shown as '.'.
-    uart = [line.rstrip(".") for line in re.sub(r"\x1b\[[0-9;]*m", "", result.stdout + result.stderr).splitlines()
-            if line.endswith(".")]
-    expected = [_vector_bytes("messages", "help"), _vector_bytes("requests", "above max"),
-                _vector_bytes("requests", "bad CRC"), _vector_bytes("messages", "state change to FAULT (fault notice)"),
-                _vector_bytes("messages", "telemetry")]
+    uart = [
+        line.rstrip(".")
+        for line in re.sub(r"\x1b\[[0-9;]*m", "", result.stdout + result.stderr).splitlines()
+        if line.endswith(".")
+    ]
+    expected = [
+        _vector_bytes("messages", "help"),
+        _vector_bytes("requests", "above max"),
+        _vector_bytes("requests", "bad CRC"),
+        _vector_bytes("messages", "state change to FAULT (fault notice)"),
+        _vector_bytes("messages", "telemetry"),
+    ]
     assert uart == [e.rstrip("\n") for e in expected]

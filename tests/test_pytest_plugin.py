@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-LAB_TESTS = '''
+LAB_TESTS = """
 import pytest
 
 from host.pytest_plugin import wait_for_state
@@ -25,13 +25,18 @@ def test_calibration_finds_the_span_between_the_stops(virtual_drive):
 
 def test_the_drive_is_idle_after_boot(virtual_drive):
     assert wait_for_state(virtual_drive.client, "IDLE", 1.0)["fault"] == "NONE"
-'''
+"""
 
 
 def _run_lab(folder: Path, *options: str) -> subprocess.CompletedProcess:
     (folder / "test_lab.py").write_text(LAB_TESTS)
-    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_lab.py", *options],
-                          cwd=folder, capture_output=True, text=True, timeout=900)
+    return subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_lab.py", *options],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
 
 
 @pytest.mark.emu
@@ -47,6 +52,11 @@ def test_a_lab_s_test_file_outside_the_repo_passes_and_catches_a_changed_constan
 
 def test_a_missing_elf_is_a_usage_error(tmp_path):
     (tmp_path / "test_lab.py").write_text("def test_nothing(virtual_drive):\n    pass\n")
-    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_lab.py",
-                          "--drive-elf", "nope.elf"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_lab.py", "--drive-elf", "nope.elf"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode != 0 and "no drive firmware at" in run.stdout + run.stderr

@@ -60,12 +60,15 @@ def test_a_recording_holds_every_byte_each_way_with_its_slice_and_exists_only_on
     assert rec.end_step == 3 and rec.end_cycle == 3 * 16_000
 
 
-@pytest.mark.parametrize("text, message", [
-    ("", "is not a landfish rig recording"),
-    ('{"record": "landfish-rig", "version": 99, "rig": "drive"}\n', "of version 99"),
-    ('{"record": "landfish-rig", "version": 1, "rig": "drive"}\n{"step": 1}\n', "line 2 is not a recorded chunk"),
-    ('{"record": "landfish-rig", "version": 1, "rig": "drive"}\n', "has no end"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("", "is not a landfish rig recording"),
+        ('{"record": "landfish-rig", "version": 99, "rig": "drive"}\n', "of version 99"),
+        ('{"record": "landfish-rig", "version": 1, "rig": "drive"}\n{"step": 1}\n', "line 2 is not a recorded chunk"),
+        ('{"record": "landfish-rig", "version": 1, "rig": "drive"}\n', "has no end"),
+    ],
+)
 def test_a_broken_recording_is_refused_in_one_line(tmp_path, text, message):
     path = tmp_path / "broken.jsonl"
     path.write_text(text)
@@ -104,24 +107,34 @@ def test_a_drive_session_replays_byte_for_byte_and_a_changed_constant_is_found(t
 
 
 @pytest.mark.emu
-def test_rig_replay_on_the_command_line_exits_0_when_identical_and_5_at_the_first_divergence(tmp_path,
-                                                                                           firmware_variant):
+def test_rig_replay_on_the_command_line_exits_0_when_identical_and_5_at_the_first_divergence(tmp_path, firmware_variant):
     path = tmp_path / "status.jsonl"
     cli = [sys.executable, "-m", "host.cli"]
-    made = subprocess.run([*cli, "drive", "status", "--rig", "virtual", "--record", str(path)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)
+    made = subprocess.run(
+        [*cli, "drive", "status", "--rig", "virtual", "--record", str(path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert made.returncode == 0, made.stderr
-    again = subprocess.run([*cli, "rig", "replay", str(path), "--json"], cwd=ROOT, capture_output=True, text=True,
-                           timeout=600)
+    again = subprocess.run([*cli, "rig", "replay", str(path), "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     assert json.loads(again.stdout)["identical"] is True
     variant = firmware_variant("redboard_offline", DRIVE_APP_GEAR_TAIL_TEETH=96)
-    diverged = subprocess.run([*cli, "rig", "replay", str(path), "--drive-elf", str(variant)], cwd=ROOT,
-                              capture_output=True, text=True, timeout=600)
+    diverged = subprocess.run(
+        [*cli, "rig", "replay", str(path), "--drive-elf", str(variant)], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
     assert diverged.returncode == 5, diverged.stderr
     assert diverged.stdout.startswith("diverged: the drive diverges at its output byte ")
     assert "differs from the recorded build" in diverged.stderr
-    refused = subprocess.run([*cli, "drive", "status", "--port", "/dev/null", "--record", str(tmp_path / "x.jsonl")],
-                             cwd=ROOT, capture_output=True, text=True, timeout=600)
+    refused = subprocess.run(
+        [*cli, "drive", "status", "--port", "/dev/null", "--record", str(tmp_path / "x.jsonl")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert refused.returncode == 1 and refused.stderr.strip() == (
-        "landfish: error: --record needs --rig virtual (it records an emulated rig's links)")
+        "landfish: error: --record needs --rig virtual (it records an emulated rig's links)"
+    )

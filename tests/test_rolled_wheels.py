@@ -34,10 +34,15 @@ def _replay(wheels: RolledWheels, c_end: int, step: int) -> list[int]:
 
 def test_edges_of_rolled_paths_add_up_to_their_counts_forward_back_and_still():
     wheels = RolledWheels(counts_per_metre=93_000.0)
-    t = np.arange(1, 401) * 500e-6          # 0.2 s of 500 us knots
-    paths = np.stack([0.02 * np.sin(2 * np.pi * 7.5 * t) + 0.05 * t,   # back and forth, drifting forward
-                      -0.3 * t,                                        # backwards
-                      np.zeros_like(t)], axis=1)                       # still
+    t = np.arange(1, 401) * 500e-6  # 0.2 s of 500 us knots
+    paths = np.stack(
+        [
+            0.02 * np.sin(2 * np.pi * 7.5 * t) + 0.05 * t,  # back and forth, drifting forward
+            -0.3 * t,  # backwards
+            np.zeros_like(t),
+        ],
+        axis=1,
+    )  # still
     for ti, di in zip(t, paths):
         wheels.append(float(ti), di)
     final = _replay(wheels, round(t[-1] * F_CPU), 16_000)

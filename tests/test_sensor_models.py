@@ -42,8 +42,17 @@ def configured_mag(ctrl2_m=0x00, **kw) -> Lsm9ds1Magnetometer:
 
 def test_as5600_angle_to_counts_and_wrap_at_4096():
     enc = As5600()
-    cases = [(0.0, 0), (math.pi / 2, 1024), (math.pi, 2048), (2 * math.pi - 1e-9, 4095), (2 * math.pi, 0),
-             (-1e-9, 4095), (-math.pi / 2, 3072), (5 * math.pi, 2048), (2 * math.pi / 4096 * 1.5, 1)]
+    cases = [
+        (0.0, 0),
+        (math.pi / 2, 1024),
+        (math.pi, 2048),
+        (2 * math.pi - 1e-9, 4095),
+        (2 * math.pi, 0),
+        (-1e-9, 4095),
+        (-math.pi / 2, 3072),
+        (5 * math.pi, 2048),
+        (2 * math.pi / 4096 * 1.5, 1),
+    ]
     for angle, counts in cases:
         assert enc.update(0.0, angle) == counts, angle
         regs = enc.registers()
@@ -74,8 +83,8 @@ def test_as5600_status_md_and_agc_limits():
     regs = As5600(agc_raw=100, magnitude_raw=1800).registers()
     assert regs[0x0B] == 0x20 and regs[0x1A] == 100 and (regs[0x1B] << 8 | regs[0x1C]) == 1800
     assert As5600(agc_raw=255).registers()[0x0B] == 0x20 | 0x10  # magnet too weak: gain at its maximum
-    assert As5600(agc_raw=0).registers()[0x0B] == 0x20 | 0x08    # too strong: gain at its minimum
-    assert As5600(agc_raw=128, agc_max=128).status_raw == 0x30   # 3.3 V mode's range
+    assert As5600(agc_raw=0).registers()[0x0B] == 0x20 | 0x08  # too strong: gain at its minimum
+    assert As5600(agc_raw=128, agc_max=128).status_raw == 0x30  # 3.3 V mode's range
     assert As5600(magnet_detected=False).registers()[0x0B] == 0x00
     with pytest.raises(InputError):
         As5600(agc_raw=300)
@@ -196,10 +205,9 @@ def test_lsm9ds1_big_endian_outputs_when_ble_is_set():
 
 
 def test_lsm9ds1_bias_and_white_noise_statistics():
-    bias_a, noise_a = np.array([0.2, -0.1, 0.05]), 0.05      # m/s^2
-    bias_g, noise_g = np.array([0.01, 0.0, -0.02]), 0.004    # rad/s
-    ag = configured_ag(accel_bias_m_s2=bias_a, accel_noise_m_s2=noise_a, gyro_bias_rad_s=bias_g,
-                       gyro_noise_rad_s=noise_g, rng=3)
+    bias_a, noise_a = np.array([0.2, -0.1, 0.05]), 0.05  # m/s^2
+    bias_g, noise_g = np.array([0.01, 0.0, -0.02]), 0.004  # rad/s
+    ag = configured_ag(accel_bias_m_s2=bias_a, accel_noise_m_s2=noise_a, gyro_bias_rad_s=bias_g, gyro_noise_rad_s=noise_g, rng=3)
     accel, gyro = [], []
     for k in range(20000):
         assert ag.update(k / 238.0 + 1e-6, [0, 0, G0_M_S2], [0, 0, 0])
@@ -211,11 +219,11 @@ def test_lsm9ds1_bias_and_white_noise_statistics():
     expect_a = (bias_a + [0, 0, G0_M_S2]) / a_lsb
     # Means within 5 standard errors (0.30 and 0.09 counts), standard deviations within 3 % (their error: 0.5 %).
     assert np.allclose(accel.mean(axis=0), expect_a, atol=1.5)
-    assert np.allclose(accel.std(axis=0), noise_a / a_lsb, rtol=0.03)    # 41.8 counts
+    assert np.allclose(accel.std(axis=0), noise_a / a_lsb, rtol=0.03)  # 41.8 counts
     assert np.allclose(gyro.mean(axis=0), bias_g / g_lsb, atol=0.5)
-    assert np.allclose(gyro.std(axis=0), noise_g / g_lsb, rtol=0.03)     # 13.1 counts
-    assert abs(np.corrcoef(accel[:, 0], accel[:, 1])[0, 1]) < 0.05         # independent axes
-    assert abs(np.corrcoef(accel[1:, 2], accel[:-1, 2])[0, 1]) < 0.05      # white: no correlation sample to sample
+    assert np.allclose(gyro.std(axis=0), noise_g / g_lsb, rtol=0.03)  # 13.1 counts
+    assert abs(np.corrcoef(accel[:, 0], accel[:, 1])[0, 1]) < 0.05  # independent axes
+    assert abs(np.corrcoef(accel[1:, 2], accel[:-1, 2])[0, 1]) < 0.05  # white: no correlation sample to sample
 
 
 def test_lsm9ds1_noise_is_reproducible_per_seed():
@@ -270,8 +278,7 @@ def firmware_set_time(rtc: Pcf8523, t: dt.datetime, weekday: int | None = None) 
     """What pcf8523_set_time does on the bus: STOP, the 7 time registers with OS clear, STOP released."""
     wd = (t.weekday() + 1) % 7 if weekday is None else weekday
     rtc.firmware_write(0x00, [0x20])
-    rtc.firmware_write(0x03, [bcd(t.second), bcd(t.minute), bcd(t.hour), bcd(t.day), wd, bcd(t.month),
-                              bcd(t.year - 2000)])
+    rtc.firmware_write(0x03, [bcd(t.second), bcd(t.minute), bcd(t.hour), bcd(t.day), wd, bcd(t.month), bcd(t.year - 2000)])
     rtc.firmware_write(0x00, [0x00])
 
 
@@ -285,23 +292,27 @@ def test_pcf8523_power_on_registers():
     assert rtc.registers()[3] == 0x81  # OS stays set while the clock runs
 
 
-@pytest.mark.parametrize("start, after, weekday", [
-    (dt.datetime(2024, 1, 1, 23, 59, 59), dt.datetime(2024, 1, 2), 2),      # midnight
-    (dt.datetime(2024, 4, 30, 23, 59, 59), dt.datetime(2024, 5, 1), 3),     # 30-day month
-    (dt.datetime(2024, 2, 28, 23, 59, 59), dt.datetime(2024, 2, 29), 4),    # leap day
-    (dt.datetime(2024, 2, 29, 23, 59, 59), dt.datetime(2024, 3, 1), 5),
-    (dt.datetime(2023, 2, 28, 23, 59, 59), dt.datetime(2023, 3, 1), 3),     # no leap day
-    (dt.datetime(2000, 2, 28, 23, 59, 59), dt.datetime(2000, 2, 29), 2),    # 2000 is a leap year
-    (dt.datetime(2099, 12, 31, 23, 59, 58), dt.datetime(2099, 12, 31, 23, 59, 59), 4),
-    (dt.datetime(2029, 12, 31, 23, 59, 59), dt.datetime(2030, 1, 1), 2),    # new year
-])
+@pytest.mark.parametrize(
+    "start, after, weekday",
+    [
+        (dt.datetime(2024, 1, 1, 23, 59, 59), dt.datetime(2024, 1, 2), 2),  # midnight
+        (dt.datetime(2024, 4, 30, 23, 59, 59), dt.datetime(2024, 5, 1), 3),  # 30-day month
+        (dt.datetime(2024, 2, 28, 23, 59, 59), dt.datetime(2024, 2, 29), 4),  # leap day
+        (dt.datetime(2024, 2, 29, 23, 59, 59), dt.datetime(2024, 3, 1), 5),
+        (dt.datetime(2023, 2, 28, 23, 59, 59), dt.datetime(2023, 3, 1), 3),  # no leap day
+        (dt.datetime(2000, 2, 28, 23, 59, 59), dt.datetime(2000, 2, 29), 2),  # 2000 is a leap year
+        (dt.datetime(2099, 12, 31, 23, 59, 58), dt.datetime(2099, 12, 31, 23, 59, 59), 4),
+        (dt.datetime(2029, 12, 31, 23, 59, 59), dt.datetime(2030, 1, 1), 2),  # new year
+    ],
+)
 def test_pcf8523_rollover_in_bcd(start, after, weekday):
     rtc = Pcf8523(start=start, oscillator_stopped=False, t0_s=10.0)
     assert rtc.update(10.5) == start
     assert rtc.update(11.0) == after
     r = time_regs(rtc)
-    assert r == bytes([bcd(after.second), bcd(after.minute), bcd(after.hour), bcd(after.day), weekday,
-                       bcd(after.month), bcd(after.year - 2000)])
+    assert r == bytes(
+        [bcd(after.second), bcd(after.minute), bcd(after.hour), bcd(after.day), weekday, bcd(after.month), bcd(after.year - 2000)]
+    )
 
 
 def test_pcf8523_runs_from_emulated_time_and_counts_days():
@@ -388,17 +399,17 @@ class FakeI2cDevice:
 
     def __init__(self, regs: bytes):
         self.regs = bytearray(256)
-        self.regs[:len(regs)] = regs
+        self.regs[: len(regs)] = regs
         self.pending: dict[int, int] = {}
         self.reads = self.writes = 0
 
     def write_regs(self, offset: int, data: bytes) -> None:
         self.writes += 1
-        self.regs[offset:offset + len(data)] = data
+        self.regs[offset : offset + len(data)] = data
 
     def read_regs(self, offset: int = 0, n: int = 256) -> bytes:
         self.reads += 1
-        return bytes(self.regs[offset:offset + n])
+        return bytes(self.regs[offset : offset + n])
 
     def written(self, clear: bool = True) -> dict[int, int]:
         out = self.pending

@@ -40,8 +40,19 @@ def elf(tmp_path_factory):
     if shutil.which("avr-g++") is None:
         pytest.fail("avr-g++ is missing: apt-get install gcc-avr avr-libc")
     out = tmp_path_factory.mktemp("sensor_fw") / "sensor_read.elf"
-    build = _run(["avr-g++", *AVR_FLAGS, "-DFIXTURE_BAUD=250000UL", f"-I{FIXTURES}", f"-I{SENSORS}",
-                  str(FIXTURES / "sensor_read.cpp"), *map(str, SOURCES), "-o", str(out)])
+    build = _run(
+        [
+            "avr-g++",
+            *AVR_FLAGS,
+            "-DFIXTURE_BAUD=250000UL",
+            f"-I{FIXTURES}",
+            f"-I{SENSORS}",
+            str(FIXTURES / "sensor_read.cpp"),
+            *map(str, SOURCES),
+            "-o",
+            str(out),
+        ]
+    )
     assert build.returncode == 0, build.stderr
     return out
 
@@ -63,11 +74,26 @@ class SensorRig:
         self.chip = chip
         self.encoder = As5600(offset_rad=1.0, agc_raw=120, noise_counts=0.5, rng=5)
         self.imus = [
-            Lsm9ds1(0x6B, 0x1E, seed=1, accel_bias_m_s2=[0.05, -0.03, 0.1], accel_noise_m_s2=0.02,
-                    gyro_bias_rad_s=0.002, gyro_noise_rad_s=0.001, mag_bias_gauss=[0.02, -0.01, 0.03],
-                    mag_noise_gauss=0.001),
-            Lsm9ds1(0x6A, 0x1C, seed=2, mounting=misalignment(0.02, -0.01, math.pi), accel_noise_m_s2=0.02,
-                    gyro_noise_rad_s=0.001, mag_noise_gauss=0.001),
+            Lsm9ds1(
+                0x6B,
+                0x1E,
+                seed=1,
+                accel_bias_m_s2=[0.05, -0.03, 0.1],
+                accel_noise_m_s2=0.02,
+                gyro_bias_rad_s=0.002,
+                gyro_noise_rad_s=0.001,
+                mag_bias_gauss=[0.02, -0.01, 0.03],
+                mag_noise_gauss=0.001,
+            ),
+            Lsm9ds1(
+                0x6A,
+                0x1C,
+                seed=2,
+                mounting=misalignment(0.02, -0.01, math.pi),
+                accel_noise_m_s2=0.02,
+                gyro_noise_rad_s=0.001,
+                mag_noise_gauss=0.001,
+            ),
         ]
         self.rtc = rtc or Pcf8523(start=dt.datetime(2024, 6, 1, 12, 0, 0), oscillator_stopped=False)
         self.encoder.attach(chip)
@@ -116,10 +142,12 @@ def parse_sample(words: list[str]) -> dict:
 
     c = next(k for k, w in enumerate(words) if w.startswith("c="))
     a, b = words.index("a="), words.index("b=")
-    return {"status": [int(w) for w in words[1:4]],
-            "cycles": [int(words[c][2:]), *(int(w) for w in words[c + 1:c + 4])],
-            "imu": [tuple(map(s16, words[a + 1:a + 10])), tuple(map(s16, words[b + 1:b + 10]))],
-            "raw": int(words[-1].removeprefix("r="))}
+    return {
+        "status": [int(w) for w in words[1:4]],
+        "cycles": [int(words[c][2:]), *(int(w) for w in words[c + 1 : c + 4])],
+        "imu": [tuple(map(s16, words[a + 1 : a + 10])), tuple(map(s16, words[b + 1 : b + 10]))],
+        "raw": int(words[-1].removeprefix("r=")),
+    }
 
 
 def model_counts(imu: Lsm9ds1) -> tuple:
@@ -152,7 +180,7 @@ def test_firmware_identifies_the_parts_and_configures_the_ranges(elf):
         rig.update()
         words = rig.command(b"I")
         assert words[1:5] == ["0", "0", "0", "0"], words  # AS5600, both IMUs, RTC (OS clear)
-        assert words[words.index("sc=122") + 1:][:2] == ["17500", "140"]
+        assert words[words.index("sc=122") + 1 :][:2] == ["17500", "140"]
         assert f"st={0x20}" in words and "agc=120" in words
         for imu in rig.imus:
             ag, mag = imu.ag.device, imu.mag.device
@@ -189,10 +217,12 @@ def test_firmware_reads_exactly_what_the_models_report_and_the_read_time(elf):
         assert np.all(seen[:, 2] > 7000) and np.all(np.abs(seen[1, 6:9]) > 0)  # gravity on z, a field on M
         imu_cycles, _, enc_cycles, total = np.array(cycles).T
         bus_cycles = FULL_READ_BYTES * 9 * SCL_CYCLES_400KHZ
-        print(f"\none full read at 400 kHz (2 x LSM9DS1 accel+gyro+mag, AS5600 RAW ANGLE), cycles: "
-              f"IMU {imu_cycles.min()}-{imu_cycles.max()}, AS5600 {enc_cycles.min()}-{enc_cycles.max()}, "
-              f"total {total.min()}-{total.max()} ({total.max() / F_CPU_HZ * 1e3:.3f} ms; the bytes alone "
-              f"{bus_cycles}); {100 * total.max() / SAMPLE_PERIOD_CYCLES:.0f} % of a 200 Hz period")
+        print(
+            f"\none full read at 400 kHz (2 x LSM9DS1 accel+gyro+mag, AS5600 RAW ANGLE), cycles: "
+            f"IMU {imu_cycles.min()}-{imu_cycles.max()}, AS5600 {enc_cycles.min()}-{enc_cycles.max()}, "
+            f"total {total.min()}-{total.max()} ({total.max() / F_CPU_HZ * 1e3:.3f} ms; the bytes alone "
+            f"{bus_cycles}); {100 * total.max() / SAMPLE_PERIOD_CYCLES:.0f} % of a 200 Hz period"
+        )
         assert bus_cycles <= total.min() and total.max() < 1.3 * bus_cycles
         assert total.max() < SAMPLE_PERIOD_CYCLES / 2
 

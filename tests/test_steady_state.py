@@ -44,8 +44,10 @@ def test_one_period_cannot_be_judged():
     assert ss.n_periods == 1 and not ss.steady
 
 
-@pytest.mark.parametrize("window, message", [((15, 50), "does not fit"), ((20, 10), "end must come after"),
-                                             ((15, 15.5), "shorter than one tail period")])
+@pytest.mark.parametrize(
+    "window, message",
+    [((15, 50), "does not fit"), ((20, 10), "end must come after"), ((15, 15.5), "shorter than one tail period")],
+)
 def test_bad_windows_are_refused(window, message):
     t = np.linspace(0, 45, 451)
     with pytest.raises(InputError, match=message):

@@ -44,8 +44,23 @@ def _need(tool):
 def tool(tmp_path_factory):
     _need("g++")
     exe = tmp_path_factory.mktemp("storage_tool") / "storage_tool"
-    build = _run(["g++", "-std=c++11", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{STORAGE}", f"-I{FAKES}", str(TOOL_SOURCE),
-                  *map(str, sorted(STORAGE.glob("*.cpp"))), "-o", str(exe)], text=True)
+    build = _run(
+        [
+            "g++",
+            "-std=c++11",
+            "-O1",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            f"-I{STORAGE}",
+            f"-I{FAKES}",
+            str(TOOL_SOURCE),
+            *map(str, sorted(STORAGE.glob("*.cpp"))),
+            "-o",
+            str(exe),
+        ],
+        text=True,
+    )
     assert build.returncode == 0, f"storage_tool build failed:\n{build.stdout}{build.stderr}"
     return exe
 
@@ -54,7 +69,7 @@ def tool(tmp_path_factory):
 class Image:
     path: Path
     offset_blocks: int  # where the volume starts: 0 for a superfloppy
-    card: str           # the fake card's kind: "sdhc" (block addresses) or "sdsc" (byte addresses)
+    card: str  # the fake card's kind: "sdhc" (block addresses) or "sdsc" (byte addresses)
 
     @property
     def mtools(self):
@@ -122,8 +137,15 @@ def make_partitioned(tmp_path, cluster_blocks=None, card="sdhc", kib=VOLUME_KIB)
     volume_blocks = kib * 2
     with open(path, "wb") as f:
         f.truncate((MBR_OFFSET_BLOCKS + volume_blocks) * 512)
-    _mkfs(path, "--offset", str(MBR_OFFSET_BLOCKS), "-h", str(MBR_OFFSET_BLOCKS),
-          *(["-s", str(cluster_blocks)] if cluster_blocks else []), kib=kib)
+    _mkfs(
+        path,
+        "--offset",
+        str(MBR_OFFSET_BLOCKS),
+        "-h",
+        str(MBR_OFFSET_BLOCKS),
+        *(["-s", str(cluster_blocks)] if cluster_blocks else []),
+        kib=kib,
+    )
     with open(path, "r+b") as f:
         f.write(mbr_bytes(MBR_OFFSET_BLOCKS, volume_blocks))
     return Image(path, MBR_OFFSET_BLOCKS, card)
@@ -192,7 +214,7 @@ def mdir(image):
         m = MDIR_LINE.match(line)
         if m:
             base, ext = m.group(1).strip().upper(), m.group(2).strip().upper()
-            long_name = line[m.end():].strip()
+            long_name = line[m.end() :].strip()
             files[f"{base}.{ext}" if ext else base] = (int(m.group(3)), m.group(4), m.group(5), long_name)
     return files
 

@@ -30,11 +30,16 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 def _tiny_png(path: Path) -> None:
     """A valid 1 x 1 grey PNG."""
+
     def chunk(kind: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
-    path.write_bytes(PNG_MAGIC + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0))
-                     + chunk(b"IDAT", zlib.compress(b"\x00\x80")) + chunk(b"IEND", b""))
+    path.write_bytes(
+        PNG_MAGIC
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", 1, 1, 8, 0, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(b"\x00\x80"))
+        + chunk(b"IEND", b"")
+    )
 
 
 class ModelRig:
@@ -43,8 +48,9 @@ class ModelRig:
     gives a joint that reads a third of the amplitude (an implausible analysis input); extra adds fields to a
     trial's record. Its records carry no status_checks: the study judges them."""
 
-    def __init__(self, truth, model, fail=(), crash=(), mistake=(), interrupt=(), short=(), odometry_gain=1.0,
-                 doubt=(), extra=None):
+    def __init__(
+        self, truth, model, fail=(), crash=(), mistake=(), interrupt=(), short=(), odometry_gain=1.0, doubt=(), extra=None
+    ):
         self.truth, self.model = truth, model
         self.fail, self.crash, self.mistake, self.interrupt, self.short = map(set, (fail, crash, mistake, interrupt, short))
         self.doubt, self.extra = set(doubt), dict(extra or {})
@@ -66,17 +72,32 @@ class ModelRig:
         else:
             sweep = SweepSpec(self.truth, spec.duration_s, WINDOW_S, spec.beta_rad, 1.0)
             true = run_trial(sweep, spec.freq_hz, spec.amp_deg)
-            model = run_trial(SweepSpec(self.model, spec.duration_s, WINDOW_S, spec.beta_rad, 1.0),
-                              spec.freq_hz, spec.amp_deg).v_ss_m_s
+            model = run_trial(
+                SweepSpec(self.model, spec.duration_s, WINDOW_S, spec.beta_rad, 1.0), spec.freq_hz, spec.amp_deg
+            ).v_ss_m_s
             v = true.v_ss_m_s * self.odometry_gain
             amp = spec.amp_deg / 3 if tid in self.doubt else spec.amp_deg - (3.0 if tid in self.short else 0.1)
             _tiny_png(folder / "trajectory.png")
-            result = dict(fields, status="ok", reason=None, v_ss_m_s=v, steady=true.steady, window_s=list(WINDOW_S),
-                          model={"v_ss_m_s": model, "commanded": {"v_ss_m_s": model, "velocity_error": v / model - 1},
-                                 "measured_phi": {"v_ss_m_s": 0.99 * model, "velocity_error": v / (0.99 * model) - 1}},
-                          phi={"realized": {"amplitude_deg": amp, "offset_deg": 0.4}, "commanded_amp_deg": spec.amp_deg,
-                               "amplitude_short": tid in self.short},
-                          truth={"v_ss_m_s": true.v_ss_m_s}, figures=["trajectory.png", "phi.png"])  # phi.png never drawn
+            result = dict(
+                fields,
+                status="ok",
+                reason=None,
+                v_ss_m_s=v,
+                steady=true.steady,
+                window_s=list(WINDOW_S),
+                model={
+                    "v_ss_m_s": model,
+                    "commanded": {"v_ss_m_s": model, "velocity_error": v / model - 1},
+                    "measured_phi": {"v_ss_m_s": 0.99 * model, "velocity_error": v / (0.99 * model) - 1},
+                },
+                phi={
+                    "realized": {"amplitude_deg": amp, "offset_deg": 0.4},
+                    "commanded_amp_deg": spec.amp_deg,
+                    "amplitude_short": tid in self.short,
+                },
+                truth={"v_ss_m_s": true.v_ss_m_s},
+                figures=["trajectory.png", "phi.png"],
+            )  # phi.png never drawn
             result.update(self.extra.get(tid, {}))
         write_json(folder / "trial.json", result)
         return result
@@ -94,9 +115,15 @@ def test_the_default_study_is_the_papers_15_trials():
     assert {s.duration_s for s in specs} == {45.0} and {s.beta_rad for s in specs} == {0.0}
 
 
-@pytest.mark.parametrize("freqs, amps, message", [((), (25,), "empty grid"), ((0,), (25,), "frequency must be > 0"),
-                                                  ((1, 1), (25,), "frequency 1 Hz given twice"),
-                                                  ((1,), (95,), "between 0 and 90 deg")])
+@pytest.mark.parametrize(
+    "freqs, amps, message",
+    [
+        ((), (25,), "empty grid"),
+        ((0,), (25,), "frequency must be > 0"),
+        ((1, 1), (25,), "frequency 1 Hz given twice"),
+        ((1,), (95,), "between 0 and 90 deg"),
+    ],
+)
 def test_a_bad_grid_is_refused(freqs, amps, message):
     with pytest.raises(InputError, match=message):
         study_specs(freqs, amps)
@@ -164,8 +191,11 @@ def test_a_user_mistake_from_the_runner_stops_the_study(tmp_path, specs, params)
 def test_a_changed_grid_on_resume_is_refused(tmp_path, specs, params):
     run_study(specs[:1], tmp_path, ModelRig(params, params))
     rig = ModelRig(params, params)
-    with pytest.raises(StudyMismatchError, match=r"started with --freqs 1.5 --amps-deg 25 --duration 45 --beta 0, "
-                                                 r"not --freqs 1.5 2 --amps-deg 25 35"):
+    with pytest.raises(
+        StudyMismatchError,
+        match=r"started with --freqs 1.5 --amps-deg 25 --duration 45 --beta 0, "
+        r"not --freqs 1.5 2 --amps-deg 25 35",
+    ):
         run_study(specs, tmp_path, rig)
     with pytest.raises(StudyMismatchError, match="--duration 30"):
         check_resume(tmp_path, study_specs((1.5,), (25,), duration_s=30.0))
@@ -210,12 +240,21 @@ def test_study_heatmaps_put_model_and_trials_on_one_scale(tmp_path):
     v_model = np.array([[0.1, 0.2], [0.3, 0.4]])
     v_trial = np.array([[0.05, np.nan], [0.25, 0.5]])
     notes = np.array([["", "failed"], ["phi short", ""]], dtype=object)
-    out = plots.study_heatmaps_figure(tmp_path / "h.png", [1.5, 2.0], [25.0, 35.0], v_model, np.ones((2, 2), bool),
-                                      v_trial, np.array([[True, False], [True, True]]), trial_notes=notes)
+    out = plots.study_heatmaps_figure(
+        tmp_path / "h.png",
+        [1.5, 2.0],
+        [25.0, 35.0],
+        v_model,
+        np.ones((2, 2), bool),
+        v_trial,
+        np.array([[True, False], [True, True]]),
+        trial_notes=notes,
+    )
     assert out.read_bytes()[:8] == PNG_MAGIC and plt.get_fignums() == []
     fig, ax = plt.subplots()
-    plots.draw_heatmap(ax, [1.5, 2.0], [25.0, 35.0], v_trial, np.ones((2, 2), bool), vmin=0.0, vmax=1.0, notes=notes,
-                       colorbar=False)
+    plots.draw_heatmap(
+        ax, [1.5, 2.0], [25.0, 35.0], v_trial, np.ones((2, 2), bool), vmin=0.0, vmax=1.0, notes=notes, colorbar=False
+    )
     texts = {(round(t.get_position()[0]), round(t.get_position()[1])): t.get_text() for t in ax.texts}
     assert texts[(1, 0)] == "failed" and texts[(0, 1)] == "0.250\nphi short" and texts[(0, 0)] == "0.050"
     assert ax.collections[0].get_clim() == (0.0, 1.0) and len(fig.axes) == 1
@@ -228,14 +267,33 @@ def test_landfish_study_runs_resumes_and_prints_json(tmp_path, params, capsys, m
     rig = ModelRig(params, params, fail={"f2_a35"})
     monkeypatch.setattr(cli_study, "_trial_runner", lambda args, workers: rig)
     out = tmp_path / "study"
-    argv = ["study", "--rig", "virtual", "--workers", "1", "--freqs", "1.5", "2", "--amps-deg", "25,35",
-            "--out", str(out), "--json"]
+    argv = [
+        "study",
+        "--rig",
+        "virtual",
+        "--workers",
+        "1",
+        "--freqs",
+        "1.5",
+        "2",
+        "--amps-deg",
+        "25,35",
+        "--out",
+        str(out),
+        "--json",
+    ]
     assert main(argv) == 3  # the study ran to its end, a trial failed
     summary = json.loads(capsys.readouterr().out)
-    assert {k: summary[k] for k in ("trials", "ok", "failed", "kept", "ran")} == {"trials": 4, "ok": 3, "failed": 1,
-                                                                                 "kept": 0, "ran": 4}
-    assert summary["failed_trials"] == [{"trial_id": "f2_a35", "reason": "calibrating the drive: end stop not found",
-                                         "codes": ["trial_failed"]}]
+    assert {k: summary[k] for k in ("trials", "ok", "failed", "kept", "ran")} == {
+        "trials": 4,
+        "ok": 3,
+        "failed": 1,
+        "kept": 0,
+        "ran": 4,
+    }
+    assert summary["failed_trials"] == [
+        {"trial_id": "f2_a35", "reason": "calibrating the drive: end stop not found", "codes": ["trial_failed"]}
+    ]
     assert summary["doubtful"] == 0 and summary["doubtful_trials"] == []
     assert Path(summary["report"]).is_file() and Path(summary["report_md"]).is_file()
     assert read_json(out / "study.json")["rig"] == {"rig": "virtual"}
@@ -257,10 +315,17 @@ def test_landfish_study_help_and_a_bad_grid(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
     shown = subprocess.run(LANDFISH + ["study", "--help"], capture_output=True, text=True, env=env, timeout=120)
     assert shown.returncode == 0 and "--no-retry-failed" in shown.stdout and "--drive-port" in shown.stdout
-    for args, code, message in ((["--freqs", "1", "x"], 2, "expected numbers"),
-                                (["--freqs", "0"], 1, "frequency must be > 0 Hz")):
-        result = subprocess.run(LANDFISH + ["study", "--rig", "virtual", *args, "--out", str(tmp_path / "never")],
-                                capture_output=True, text=True, env=env, timeout=120)
+    for args, code, message in (
+        (["--freqs", "1", "x"], 2, "expected numbers"),
+        (["--freqs", "0"], 1, "frequency must be > 0 Hz"),
+    ):
+        result = subprocess.run(
+            LANDFISH + ["study", "--rig", "virtual", *args, "--out", str(tmp_path / "never")],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+        )
         lines = result.stderr.strip().splitlines()
         assert result.returncode == code and len(lines) == 1 and message in lines[0], result.stderr
         assert "Traceback" not in result.stderr and not (tmp_path / "never").exists()
@@ -297,8 +362,9 @@ def test_a_doubtful_trial_is_counted_apart_kept_on_resume_and_left_out_of_the_ag
     assert lines[4].startswith("f2_a35: doubtful: the joint read an amplitude of 11.7 deg")
     summary = result.as_dict()
     assert (summary["ok"], summary["doubtful"], summary["failed"]) == (2, 1, 1)
-    assert summary["doubtful_trials"] == [{"trial_id": "f2_a35", "reason": doubtful["reason"],
-                                           "codes": ["phi_amplitude_implausible"]}]
+    assert summary["doubtful_trials"] == [
+        {"trial_id": "f2_a35", "reason": doubtful["reason"], "codes": ["phi_amplitude_implausible"]}
+    ]
     assert "phi_amplitude_implausible" in (tmp_path / "study.csv").read_text()
 
     md = write_report(result).markdown.read_text()
@@ -306,7 +372,7 @@ def test_a_doubtful_trial_is_counted_apart_kept_on_resume_and_left_out_of_the_ag
     assert "over 2 ok trials (the 2 doubtful or failed left out)" in md
     rows = [line for line in md.splitlines() if line.startswith("| [")]
     assert [row.rstrip(" |").rsplit("| ", 1)[1] for row in rows] == ["ok ✓", "ok ✓", "failed ✗", "doubtful ?"]
-    details = md[md.index("Status details:"):].splitlines()
+    details = md[md.index("Status details:") :].splitlines()
     assert details[2] == "- **f2_a25** failed: calibrating the drive: end stop not found [trial_failed]"
     assert details[3].startswith("- **f2_a35** doubtful: the joint read an amplitude")
     assert details[3].endswith("[phi_amplitude_implausible]")
@@ -328,8 +394,20 @@ def test_landfish_study_exits_4_when_trials_are_doubtful_and_none_failed(tmp_pat
 
     rig = ModelRig(params, params, doubt={"f2_a35"})
     monkeypatch.setattr(cli_study, "_trial_runner", lambda args, workers: rig)
-    argv = ["study", "--rig", "virtual", "--workers", "1", "--freqs", "1.5", "2", "--amps-deg", "25,35",
-            "--out", str(tmp_path / "study")]
+    argv = [
+        "study",
+        "--rig",
+        "virtual",
+        "--workers",
+        "1",
+        "--freqs",
+        "1.5",
+        "2",
+        "--amps-deg",
+        "25,35",
+        "--out",
+        str(tmp_path / "study"),
+    ]
     assert main(argv) == 4
     assert "4 trials: 3 ok, 1 doubtful, 0 failed" in capsys.readouterr().out
     rig.fail.add("f1.5_a25")
@@ -362,9 +440,14 @@ def test_a_kept_trial_from_before_the_status_model_is_judged_again(tmp_path, spe
 
 
 def test_the_report_shows_decode_mode_stop_margin_and_motor_limit_when_trials_have_them(tmp_path, specs, params):
-    extra = {"f2_a35": {"motor_limit": {"limited": True, "reach_amp_deg": 31.5},
-                        "wheels": {"decode_mode": "2x"}, "truth": {"v_ss_m_s": 1.0, "stop_margin_deg": 3.25}},
-             "f2_a25": {"motor_limit": {"limited": False, "reach_amp_deg": 25.0}}}
+    extra = {
+        "f2_a35": {
+            "motor_limit": {"limited": True, "reach_amp_deg": 31.5},
+            "wheels": {"decode_mode": "2x"},
+            "truth": {"v_ss_m_s": 1.0, "stop_margin_deg": 3.25},
+        },
+        "f2_a25": {"motor_limit": {"limited": False, "reach_amp_deg": 25.0}},
+    }
     rig = ModelRig(params, params, extra=extra)
     md = write_report(run_study(specs, tmp_path, rig)).markdown.read_text()
     header = next(line for line in md.splitlines() if line.startswith("| trial"))

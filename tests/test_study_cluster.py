@@ -105,8 +105,21 @@ def test_landfish_study_scheduler_option(cluster, tmp_path, params, capsys, monk
 
     rig = TaggedRig("cli", params, params, doubt={"f2_a35"})
     monkeypatch.setattr(cli_study, "_trial_runner", lambda args, workers: rig)
-    argv = ["study", "--rig", "virtual", "--freqs", "1.5", "2", "--amps-deg", "25,35", "--out", str(tmp_path / "s"),
-            "--scheduler", cluster.scheduler_address, "--json"]
+    argv = [
+        "study",
+        "--rig",
+        "virtual",
+        "--freqs",
+        "1.5",
+        "2",
+        "--amps-deg",
+        "25,35",
+        "--out",
+        str(tmp_path / "s"),
+        "--scheduler",
+        cluster.scheduler_address,
+        "--json",
+    ]
     assert main(argv) == 4
     summary = json.loads(capsys.readouterr().out)
     assert (summary["ok"], summary["doubtful"], summary["failed"]) == (3, 1, 0) and rig.calls == []
@@ -117,8 +130,9 @@ def test_landfish_study_scheduler_option(cluster, tmp_path, params, capsys, monk
 def test_the_workers_profilers_are_off_while_the_study_runs_and_on_again_after(cluster, tmp_path, params):
     with distributed.Client(cluster) as client:
         assert all(client.run(_profilers_running).values())
-        result = run_study(study_specs((1.5,), (25.0, 35.0)), tmp_path, ProfilerProbe(params, params),
-                           scheduler=cluster.scheduler_address)
+        result = run_study(
+            study_specs((1.5,), (25.0, 35.0)), tmp_path, ProfilerProbe(params, params), scheduler=cluster.scheduler_address
+        )
         assert [t.record["profiler_running"] for t in result.trials] == [False, False]
         assert all(client.run(_profilers_running).values())
 
@@ -134,8 +148,24 @@ def test_the_scheduler_option_is_refused_where_it_cannot_work(tmp_path, capsys):
 
 def test_an_unreachable_scheduler_is_one_clear_error(tmp_path, params, capsys):
     specs = study_specs((1.5,), (25.0,))
-    assert main(["study", "--rig", "virtual", "--freqs", "1.5", "--amps-deg", "25", "--out", str(tmp_path / "s"),
-                 "--scheduler", "tcp://127.0.0.1:9"]) == 1
+    assert (
+        main(
+            [
+                "study",
+                "--rig",
+                "virtual",
+                "--freqs",
+                "1.5",
+                "--amps-deg",
+                "25",
+                "--out",
+                str(tmp_path / "s"),
+                "--scheduler",
+                "tcp://127.0.0.1:9",
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot reach the dask scheduler" in err[0]
     assert not (tmp_path / "s").exists()  # nothing started
@@ -155,8 +185,14 @@ def test_the_firmware_travels_as_bytes_and_lands_in_a_worker_local_folder(tmp_pa
     import host.board_session
 
     seen = {}
-    monkeypatch.setattr(host.board_session, "robot_on_rig", lambda virtual, p, drive_elf, logger_elf: seen.update(
-        sets=dict(virtual.sets), drive=Path(drive_elf).read_bytes(), logger=Path(logger_elf).read_bytes()) or "boards")
+    monkeypatch.setattr(
+        host.board_session,
+        "robot_on_rig",
+        lambda virtual, p, drive_elf, logger_elf: (
+            seen.update(sets=dict(virtual.sets), drive=Path(drive_elf).read_bytes(), logger=Path(logger_elf).read_bytes())
+            or "boards"
+        ),
+    )
     import pickle
 
     connect = pickle.loads(pickle.dumps(ShippedVirtualBoards(VirtualRig({"imu_seed": 3}), params, firmware)))
@@ -185,10 +221,13 @@ def test_virtual_trials_on_a_cluster_run_the_firmware_they_are_given(tmp_path, p
     runner = TrialRunner(ShippedVirtualBoards(VirtualRig(), params, ShippedFirmware.from_checkout()), params, (0.5, 2.5))
     local = run_study(specs, tmp_path / "local", runner)
     # The workers cannot find this checkout's ELFs: they run the ones that came with the task.
-    nowhere = {"LANDFISH_DRIVE_ELF": str(tmp_path / "no" / "drive.elf"),
-               "LANDFISH_LOGGER_ELF": str(tmp_path / "no" / "logger.elf")}
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  env=nowhere) as cluster:
+    nowhere = {
+        "LANDFISH_DRIVE_ELF": str(tmp_path / "no" / "drive.elf"),
+        "LANDFISH_LOGGER_ELF": str(tmp_path / "no" / "logger.elf"),
+    }
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, env=nowhere
+    ) as cluster:
         remote = run_study(specs, tmp_path / "cluster", runner, scheduler=cluster.scheduler_address)
     assert [t.status for t in local.trials] == ["ok", "ok"], [t.reason for t in local.trials]
     assert [t.status for t in remote.trials] == [t.status for t in local.trials], [t.reason for t in remote.trials]

@@ -30,10 +30,30 @@ def test_bad_grids_are_refused_before_any_work(params):
 @pytest.mark.slow
 def test_sweep_on_a_local_dask_cluster_matches_local(params, tmp_path):
     import distributed  # the dask extra, installed by `make test`
+
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         out = tmp_path / "grid.csv"
-        assert main(["sweep", "--freqs", "1,2", "--amps-deg", "15,35", "--duration", "20", "--window", "5", "15",
-                     "--scheduler", cluster.scheduler_address, "--out", str(out)]) == 0
+        assert (
+            main(
+                [
+                    "sweep",
+                    "--freqs",
+                    "1,2",
+                    "--amps-deg",
+                    "15,35",
+                    "--duration",
+                    "20",
+                    "--window",
+                    "5",
+                    "15",
+                    "--scheduler",
+                    cluster.scheduler_address,
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
     with open(out) as handle:
         rows = list(csv.DictReader(handle))
     spec = SweepSpec(params, duration_s=20.0, window_s=(5.0, 15.0))
@@ -44,7 +64,8 @@ def test_sweep_on_a_local_dask_cluster_matches_local(params, tmp_path):
 
 
 def test_unreachable_scheduler_is_one_clear_error(params, capsys, tmp_path):
-    code = main(["sweep", "--freqs", "1", "--amps-deg", "15", "--scheduler", "tcp://127.0.0.1:9", "--out",
-                 str(tmp_path / "g.csv")])
+    code = main(
+        ["sweep", "--freqs", "1", "--amps-deg", "15", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "g.csv")]
+    )
     assert code != 0
     assert "cannot reach the dask scheduler" in capsys.readouterr().err

@@ -33,15 +33,36 @@ def tool(tmp_path_factory):
     return sample_logs.build(tmp_path_factory.mktemp("logfmt_tool"))
 
 
-def _log(tool, tmp_path: Path, speed_m_s: float = 0.3, seconds: float = 2.0, drop_at: int | None = None,
-         drop: int = 0, jump_at: int | None = None, step_at: int | None = None, step: int = 0, joint_err_every: int = 0,
-         cal: tuple[str, ...] = ()):
+def _log(
+    tool,
+    tmp_path: Path,
+    speed_m_s: float = 0.3,
+    seconds: float = 2.0,
+    drop_at: int | None = None,
+    drop: int = 0,
+    jump_at: int | None = None,
+    step_at: int | None = None,
+    step: int = 0,
+    joint_err_every: int = 0,
+    cal: tuple[str, ...] = (),
+):
     """A 200 Hz log of the three wheels rolling at speed_m_s while the RUN flag is up; optionally records dropped,
     a corrupt spike of a million counts (one record) or a step of `step` counts on the front left wheel, and joint
     read errors."""
-    lines = ["log_id 0x00c0ffee", "board mega_logger", "fw 0.1.0", "build test", "rate_hz 200", "imu_decimation 2",
-             f"cal wheel_counts_per_rev {CPR}", "cal wheel_diameter_um 70000", *cal, "meta trial_id=status",
-             "meta amp_deg=25", "meta freq_hz=1.5"]
+    lines = [
+        "log_id 0x00c0ffee",
+        "board mega_logger",
+        "fw 0.1.0",
+        "build test",
+        "rate_hz 200",
+        "imu_decimation 2",
+        f"cal wheel_counts_per_rev {CPR}",
+        "cal wheel_diameter_um 70000",
+        *cal,
+        "meta trial_id=status",
+        "meta amp_deg=25",
+        "meta freq_hz=1.5",
+    ]
     n = int(seconds * 200)
     for i in range(n):
         if drop_at is not None and i == drop_at:
@@ -112,14 +133,20 @@ def test_a_logs_wheel_error_counts_and_decode_mode_are_read_whatever_they_are_ca
     enc.raw["wheel_fr_illegal_counts"] = 3 * np.arange(n)
     log.report.wheel_overflows = {"r": 1}
     reasons, facts = log_checks(log, CPR, DIAMETER_M)
-    assert facts["errors"] == {"enc.wheel_fr_illegal_counts": 3 * (n - 1), "report.wheel_overflows.r": 1,
-                               "header.wheel_fl_illegal": 3}
+    assert facts["errors"] == {
+        "enc.wheel_fr_illegal_counts": 3 * (n - 1),
+        "report.wheel_overflows.r": 1,
+        "header.wheel_fl_illegal": 3,
+    }
     assert _codes(reasons) == {"wheel_errors": FAILED}  # up to 2 counts each: more than 0.5 % of the distance
     enc.raw["wheel_fr_illegal_counts"] = np.zeros(n, np.int64)
     enc.raw["joint_err_count"] = np.arange(n)  # not a wheel's
     enc.bits["joint_magnet_bad"] = np.ones(n, bool)  # nor this
-    assert log_checks(log, CPR, DIAMETER_M)[1]["errors"] == {"enc.wheel_fr_illegal_counts": 0,
-                                                             "report.wheel_overflows.r": 1, "header.wheel_fl_illegal": 3}
+    assert log_checks(log, CPR, DIAMETER_M)[1]["errors"] == {
+        "enc.wheel_fr_illegal_counts": 0,
+        "report.wheel_overflows.r": 1,
+        "header.wheel_fl_illegal": 3,
+    }
 
 
 def test_joint_read_errors_during_the_gait_make_phi_doubtful(tool, tmp_path):
@@ -130,11 +157,17 @@ def test_joint_read_errors_during_the_gait_make_phi_doubtful(tool, tmp_path):
 
 def _record(**changes) -> dict:
     """A sound trial.json at 1.5 Hz / 25 deg, with changes by path (keys joined by "__")."""
-    record = {"freq_hz": 1.5, "amp_deg": 25.0, "v_ss_m_s": 0.40, "steady": True, "distance_m": 12.0,
-              "rear_wheel_mismatch_m": 0.004,
-              "phi": {"realized": {"amplitude_deg": 25.3, "offset_deg": 0.1}, "commanded_amp_deg": 25.0},
-              "model": {"v_ss_m_s": 0.39, "measured_phi": {"v_ss_m_s": 0.405}},
-              "truth": {"v_ss_m_s": 0.401, "velocity_error": -0.0025}}
+    record = {
+        "freq_hz": 1.5,
+        "amp_deg": 25.0,
+        "v_ss_m_s": 0.40,
+        "steady": True,
+        "distance_m": 12.0,
+        "rear_wheel_mismatch_m": 0.004,
+        "phi": {"realized": {"amplitude_deg": 25.3, "offset_deg": 0.1}, "commanded_amp_deg": 25.0},
+        "model": {"v_ss_m_s": 0.39, "measured_phi": {"v_ss_m_s": 0.405}},
+        "truth": {"v_ss_m_s": 0.401, "velocity_error": -0.0025},
+    }
     for path, value in changes.items():
         *parents, last = path.split("__")
         node = record
@@ -146,18 +179,35 @@ def _record(**changes) -> dict:
 
 def test_a_sound_record_is_ok():
     assert record_checks(_record()) == []
-    assert status_fields([]) == {"status": OK, "reason": None, "reasons": [], "warnings": [],
-                                 "status_checks": trial_status.CHECKS_VERSION}
+    assert status_fields([]) == {
+        "status": OK,
+        "reason": None,
+        "reasons": [],
+        "warnings": [],
+        "status_checks": trial_status.CHECKS_VERSION,
+    }
 
 
 def test_the_issues_2hz_35deg_trial_is_not_ok():
     # v_ss 0.411 against 1.671 in the truth, phi read as 12.1 deg with a -4.9 deg offset, the measured-phi model 8.67
-    record = _record(freq_hz=2.0, amp_deg=35.0, v_ss_m_s=0.411, phi__realized__amplitude_deg=12.1,
-                     phi__realized__offset_deg=-4.9, phi__commanded_amp_deg=35.0, model__measured_phi__v_ss_m_s=8.67,
-                     truth__v_ss_m_s=1.671, truth__velocity_error=0.411 / 1.671 - 1)
+    record = _record(
+        freq_hz=2.0,
+        amp_deg=35.0,
+        v_ss_m_s=0.411,
+        phi__realized__amplitude_deg=12.1,
+        phi__realized__offset_deg=-4.9,
+        phi__commanded_amp_deg=35.0,
+        model__measured_phi__v_ss_m_s=8.67,
+        truth__v_ss_m_s=1.671,
+        truth__velocity_error=0.411 / 1.671 - 1,
+    )
     reasons = record_checks(record)
-    assert _codes(reasons) == {"phi_amplitude_implausible": DOUBTFUL, "phi_offset_implausible": DOUBTFUL,
-                               "model_speed_implausible": DOUBTFUL, "odometry_off_truth": FAILED}
+    assert _codes(reasons) == {
+        "phi_amplitude_implausible": DOUBTFUL,
+        "phi_offset_implausible": DOUBTFUL,
+        "model_speed_implausible": DOUBTFUL,
+        "odometry_off_truth": FAILED,
+    }
     fields = status_fields(reasons)
     assert fields["status"] == FAILED and "8.670 m/s" in fields["reason"] and len(fields["warnings"]) == 3
     assert [r["code"] for r in fields["reasons"]] == [r.code for r in reasons]
@@ -174,13 +224,17 @@ def test_a_motor_limited_trial_is_judged_against_the_amplitude_the_drive_said_it
     assert record_checks(_record(motor_limit={"limited": False, "reach_amp_deg": 25.0})) == []
 
 
-@pytest.mark.parametrize("changes, code, severity", [
-    ({"phi__realized__offset_deg": 4.5}, "phi_offset_implausible", DOUBTFUL),
-    ({"model__measured_phi__v_ss_m_s": 0.12}, "model_speed_implausible", DOUBTFUL),
-    ({"rear_wheel_mismatch_m": 0.5}, "rear_wheel_disagrees", DOUBTFUL),
-    ({"truth__velocity_error": -0.03}, "odometry_off_truth", DOUBTFUL),
-    ({"truth__velocity_error": 0.2}, "odometry_off_truth", FAILED),
-    ({"truth": {"v_ss_m_s": 0.35}}, "odometry_off_truth", FAILED)])  # no velocity_error: from v_ss and the truth's
+@pytest.mark.parametrize(
+    "changes, code, severity",
+    [
+        ({"phi__realized__offset_deg": 4.5}, "phi_offset_implausible", DOUBTFUL),
+        ({"model__measured_phi__v_ss_m_s": 0.12}, "model_speed_implausible", DOUBTFUL),
+        ({"rear_wheel_mismatch_m": 0.5}, "rear_wheel_disagrees", DOUBTFUL),
+        ({"truth__velocity_error": -0.03}, "odometry_off_truth", DOUBTFUL),
+        ({"truth__velocity_error": 0.2}, "odometry_off_truth", FAILED),
+        ({"truth": {"v_ss_m_s": 0.35}}, "odometry_off_truth", FAILED),
+    ],
+)  # no velocity_error: from v_ss and the truth's
 def test_each_implausible_input_is_named(changes, code, severity):
     assert _codes(record_checks(_record(**changes))) == {code: severity}
 
@@ -197,8 +251,7 @@ def _cli_trial(monkeypatch, tmp_path, record: dict) -> int:
         return dict(record, trial_id=spec.trial_id)
 
     monkeypatch.setattr(cli_trial, "trial_runner_from_args", lambda args: runner)
-    return main(["trial", "--rig", "virtual", "--freq", "1.5", "--amp-deg", "25", "--out", str(tmp_path / "t"),
-                 "--json"])
+    return main(["trial", "--rig", "virtual", "--freq", "1.5", "--amp-deg", "25", "--out", str(tmp_path / "t"), "--json"])
 
 
 def test_landfish_trial_exits_0_ok_4_doubtful_1_failed(monkeypatch, tmp_path, capsys):
@@ -229,20 +282,34 @@ def test_a_finished_trial_is_judged_again_from_its_folder(tool, tmp_path, params
 
 
 def test_a_log_without_encoder_records_has_nothing_to_doubt():
-    log = types.SimpleNamespace(streams={}, report=types.SimpleNamespace(dropped_records=0, records={}),
-                                header=types.SimpleNamespace(cal={}, meta={}, extra={}))
-    assert log_checks(log, CPR, DIAMETER_M) == ([], {"decode_mode": None, "counts_per_rev": CPR,
-                                                      "peak_counts_per_s": {}, "peak_speed_m_s": {},
-                                                      "counts_travelled": {}, "count_jumps": {}, "errors": {},
-                                                      "error_total": 0})
+    log = types.SimpleNamespace(
+        streams={},
+        report=types.SimpleNamespace(dropped_records=0, records={}),
+        header=types.SimpleNamespace(cal={}, meta={}, extra={}),
+    )
+    assert log_checks(log, CPR, DIAMETER_M) == (
+        [],
+        {
+            "decode_mode": None,
+            "counts_per_rev": CPR,
+            "peak_counts_per_s": {},
+            "peak_speed_m_s": {},
+            "counts_travelled": {},
+            "count_jumps": {},
+            "errors": {},
+            "error_total": 0,
+        },
+    )
 
 
 def test_wheel_error_events_count_and_other_errors_do_not(tool, tmp_path):
     log = _log(tool, tmp_path)
-    events = [types.SimpleNamespace(kind="error", code="wheel_fl_overflow", value=5),
-              types.SimpleNamespace(kind="error", code="wheel_fl_overflow", value=0),
-              types.SimpleNamespace(kind="error", code="sample_late", value=812),
-              types.SimpleNamespace(kind="error", code="imu_head", value=1),
-              types.SimpleNamespace(kind="mark", code="wheel_fl_overflow", value=9)]
+    events = [
+        types.SimpleNamespace(kind="error", code="wheel_fl_overflow", value=5),
+        types.SimpleNamespace(kind="error", code="wheel_fl_overflow", value=0),
+        types.SimpleNamespace(kind="error", code="sample_late", value=812),
+        types.SimpleNamespace(kind="error", code="imu_head", value=1),
+        types.SimpleNamespace(kind="mark", code="wheel_fl_overflow", value=9),
+    ]
     fake = types.SimpleNamespace(streams=log.streams, report=log.report, header=log.header, events=events)
     assert trial_status.wheel_error_counts(fake) == {"event.wheel_fl_overflow": 6}

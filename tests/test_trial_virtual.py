@@ -83,8 +83,7 @@ def test_at_the_motors_limit_the_trial_says_so_and_reaches_the_amplitude_the_dri
 
 @pytest.mark.emu
 def test_a_trial_whose_calibration_fails_is_recorded_as_failed_with_its_reason(tmp_path_factory):
-    result = _trial(tmp_path_factory, "nocal", TrialSpec(1.5, 25.0, duration_s=5.0), (1.0, 4.0),
-                    encoder_disconnected=True)
+    result = _trial(tmp_path_factory, "nocal", TrialSpec(1.5, 25.0, duration_s=5.0), (1.0, 4.0), encoder_disconnected=True)
     assert result["status"] == "failed"
     assert "calibrat" in result["reason"]
     saved = json.loads((result["_dir"] / "trial.json").read_text())
@@ -93,14 +92,56 @@ def test_a_trial_whose_calibration_fails_is_recorded_as_failed_with_its_reason(t
 
 @pytest.mark.emu
 def test_landfish_trial_cli_prints_json_and_a_bad_setting_is_one_line(tmp_path):
-    bad = subprocess.run([sys.executable, "-m", "host.cli", "trial", "--rig", "virtual", "--freq", "1.5", "--amp-deg",
-                          "25", "--rig-set", "no_such=1", "--out", str(tmp_path / "t")], capture_output=True, text=True,
-                         cwd=ROOT, timeout=60)
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "host.cli",
+            "trial",
+            "--rig",
+            "virtual",
+            "--freq",
+            "1.5",
+            "--amp-deg",
+            "25",
+            "--rig-set",
+            "no_such=1",
+            "--out",
+            str(tmp_path / "t"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
     assert bad.returncode != 0 and "no_such" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "t").exists()
-    run = subprocess.run([sys.executable, "-m", "host.cli", "trial", "--rig", "virtual", "--freq", "1", "--amp-deg",
-                          "20", "--duration", "6", "--window", "2", "5.5", "--out", str(tmp_path / "t"), "--json"],
-                         capture_output=True, text=True, cwd=ROOT, timeout=600)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "host.cli",
+            "trial",
+            "--rig",
+            "virtual",
+            "--freq",
+            "1",
+            "--amp-deg",
+            "20",
+            "--duration",
+            "6",
+            "--window",
+            "2",
+            "5.5",
+            "--out",
+            str(tmp_path / "t"),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)
     assert result["status"] == "ok" and math.isfinite(result["v_ss_m_s"])

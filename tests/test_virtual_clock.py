@@ -70,9 +70,28 @@ def test_read_exact_and_drain_count_emulated_time():
 
 
 def _drive_run() -> dict:
-    run = subprocess.run([sys.executable, "-m", "host.cli", "drive", "run", "--rig", "virtual", "--freq", "1.5",
-                          "--amp-deg", "20", "--duration", "2", "--json"],
-                         capture_output=True, text=True, cwd=ROOT, timeout=900)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "host.cli",
+            "drive",
+            "run",
+            "--rig",
+            "virtual",
+            "--freq",
+            "1.5",
+            "--amp-deg",
+            "20",
+            "--duration",
+            "2",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=900,
+    )
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout)
 
@@ -87,9 +106,33 @@ def test_the_same_drive_run_twice_is_identical_even_with_every_core_busy():
 
 
 def _trial(out: Path, *extra: str) -> dict:
-    run = subprocess.run([sys.executable, "-m", "host.cli", "trial", "--rig", "virtual", "--freq", "1.5", "--amp-deg",
-                          "25", "--duration", "6", "--window", "2", "5.5", "--out", str(out), "--json", *extra],
-                         capture_output=True, text=True, cwd=ROOT, timeout=900)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "host.cli",
+            "trial",
+            "--rig",
+            "virtual",
+            "--freq",
+            "1.5",
+            "--amp-deg",
+            "25",
+            "--duration",
+            "6",
+            "--window",
+            "2",
+            "5.5",
+            "--out",
+            str(out),
+            "--json",
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=900,
+    )
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout)
 
@@ -125,10 +168,36 @@ def test_the_same_virtual_trial_twice_gives_the_same_bytes_even_with_every_core_
 
 
 def _study(out: Path) -> dict:
-    run = subprocess.run([sys.executable, "-m", "host.cli", "study", "--rig", "virtual", "--freqs", "1", "1.5", "2",
-                          "--amps-deg", "20", "--duration", "5", "--window", "1.5", "4.5", "--rtc-epoch",
-                          "1767225600", "--out", str(out), "--json"],
-                         capture_output=True, text=True, cwd=ROOT, timeout=1800)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "host.cli",
+            "study",
+            "--rig",
+            "virtual",
+            "--freqs",
+            "1",
+            "1.5",
+            "2",
+            "--amps-deg",
+            "20",
+            "--duration",
+            "5",
+            "--window",
+            "1.5",
+            "4.5",
+            "--rtc-epoch",
+            "1767225600",
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=1800,
+    )
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout)
 
@@ -171,8 +240,13 @@ def test_a_paced_rig_never_runs_ahead_of_its_speed():
 
 
 def _logged() -> dict:
-    run = subprocess.run([sys.executable, "-m", "host.cli", "logger", "start", "T1", "--seconds", "1", "--rig",
-                          "virtual", "--json"], capture_output=True, text=True, cwd=ROOT, timeout=900)
+    run = subprocess.run(
+        [sys.executable, "-m", "host.cli", "logger", "start", "T1", "--seconds", "1", "--rig", "virtual", "--json"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=900,
+    )
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout)
 

@@ -42,8 +42,10 @@ def main() -> int:
             over = flash > budget * flash_max or ram > budget * ram_max
             verdict = f"  budget {budget:.0%}: {'OVER' if over else 'ok'}"
             failed |= over
-        print(f"{env:18s} flash {flash:6d} / {flash_max} B ({flash / flash_max:5.1%})   "
-              f"static RAM {ram:5d} / {ram_max} B ({ram / ram_max:5.1%}){verdict}")
+        print(
+            f"{env:18s} flash {flash:6d} / {flash_max} B ({flash / flash_max:5.1%})   "
+            f"static RAM {ram:5d} / {ram_max} B ({ram / ram_max:5.1%}){verdict}"
+        )
     return 1 if failed else 0
 
 

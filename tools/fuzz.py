@@ -35,8 +35,11 @@ BUILD = ROOT / "build" / "fuzz"
 LLVM_VERSION = "14"  # Debian 12's clang; its libFuzzer and sanitizer runtimes come from libclang-rt-14-dev
 
 # The test fakes get no coverage feedback (firmware/fuzz/coverage_ignore.txt): the fuzzer steers by the firmware's code.
-SANITIZE = ["-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
-            f"-fsanitize-coverage-ignorelist={FUZZ / 'coverage_ignore.txt'}"]
+SANITIZE = [
+    "-fsanitize=fuzzer,address,undefined",
+    "-fno-sanitize-recover=all",
+    f"-fsanitize-coverage-ignorelist={FUZZ / 'coverage_ignore.txt'}",
+]
 COVERAGE = ["-fsanitize=fuzzer", "-fprofile-instr-generate", "-fcoverage-mapping"]
 CXXFLAGS = ["-std=c++17", "-g", "-O1", "-fno-omit-frame-pointer", "-Wall", "-Wextra", "-Werror"]
 # Per input: a unit slower than this is a hang (the harnesses bound their work far below it).
@@ -59,18 +62,29 @@ class Target:
         return FUZZ / self.name
 
 
-TARGETS = {t.name: t for t in (
-    Target("drive_proto", "drive_proto/fuzz_drive_proto.cpp", ("proto", "params", "drive_app", "core")),
-    Target("logger_proto", "logger_proto/fuzz_logger_proto.cpp",
-           ("proto", "params", "logger_app", "storage", "logfmt", "sensors"), logger_spec=True),
-    Target("logger_card", "logger_card/fuzz_logger_card.cpp",
-           ("proto", "params", "logger_app", "storage", "logfmt", "sensors"), logger_spec=True),
-    Target("params_drive", "params/fuzz_params.cpp", ("proto", "params"), measured=("params/*",)),
-    Target("params_logger", "params/fuzz_params.cpp", ("proto", "params"), logger_spec=True, measured=("params/*",)),
-    Target("fat32", "fat32/fuzz_fat32.cpp", ("storage",), measured=("storage/fat32.*",)),
-    # A session's MISO stream runs through several 512-byte blocks before its writes' data responses.
-    Target("sd_spi", "sd_spi/fuzz_sd_spi.cpp", ("storage",), measured=("storage/sd_spi.*",), max_len=8192),
-)}
+TARGETS = {
+    t.name: t
+    for t in (
+        Target("drive_proto", "drive_proto/fuzz_drive_proto.cpp", ("proto", "params", "drive_app", "core")),
+        Target(
+            "logger_proto",
+            "logger_proto/fuzz_logger_proto.cpp",
+            ("proto", "params", "logger_app", "storage", "logfmt", "sensors"),
+            logger_spec=True,
+        ),
+        Target(
+            "logger_card",
+            "logger_card/fuzz_logger_card.cpp",
+            ("proto", "params", "logger_app", "storage", "logfmt", "sensors"),
+            logger_spec=True,
+        ),
+        Target("params_drive", "params/fuzz_params.cpp", ("proto", "params"), measured=("params/*",)),
+        Target("params_logger", "params/fuzz_params.cpp", ("proto", "params"), logger_spec=True, measured=("params/*",)),
+        Target("fat32", "fat32/fuzz_fat32.cpp", ("storage",), measured=("storage/fat32.*",)),
+        # A session's MISO stream runs through several 512-byte blocks before its writes' data responses.
+        Target("sd_spi", "sd_spi/fuzz_sd_spi.cpp", ("storage",), measured=("storage/sd_spi.*",), max_len=8192),
+    )
+}
 
 
 class FuzzError(RuntimeError):
@@ -93,8 +107,16 @@ def _sources(target: Target) -> list[Path]:
 def _command(target: Target, out: Path, coverage: bool) -> list[str]:
     defines = ["-DPROTO_SPEC_LOGGER"] if target.logger_spec else []
     includes = [f"-I{LIB / lib}" for lib in target.libs]
-    return [tool("clang++"), *CXXFLAGS, *(COVERAGE if coverage else SANITIZE), *defines, *includes,
-            *map(str, _sources(target)), "-o", str(out)]
+    return [
+        tool("clang++"),
+        *CXXFLAGS,
+        *(COVERAGE if coverage else SANITIZE),
+        *defines,
+        *includes,
+        *map(str, _sources(target)),
+        "-o",
+        str(out),
+    ]
 
 
 def _inputs_digest(command: list[str]) -> str:
@@ -135,8 +157,9 @@ def build_all(names: list[str], coverage: bool = False, jobs: int = 2) -> dict[s
 def seed_inputs(name: str) -> list[Path]:
     """The committed inputs of a target: its seed corpus and its regression inputs."""
     folder = TARGETS[name].folder
-    return sorted(p for sub in ("corpus", "regressions") if (folder / sub).is_dir()
-                  for p in (folder / sub).iterdir() if p.is_file())
+    return sorted(
+        p for sub in ("corpus", "regressions") if (folder / sub).is_dir() for p in (folder / sub).iterdir() if p.is_file()
+    )
 
 
 def _dict_args(name: str) -> list[str]:
@@ -147,8 +170,7 @@ def _dict_args(name: str) -> list[str]:
 def replay(name: str, exe: Path | None = None) -> subprocess.CompletedProcess:
     """Runs every committed input of a target once (libFuzzer executes files given as arguments)."""
     exe = exe or build(name)
-    return subprocess.run([str(exe), f"-timeout={TIMEOUT_S}", *map(str, seed_inputs(name))],
-                          capture_output=True, text=True)
+    return subprocess.run([str(exe), f"-timeout={TIMEOUT_S}", *map(str, seed_inputs(name))], capture_output=True, text=True)
 
 
 @dataclass
@@ -185,8 +207,9 @@ def parse_log(name: str, returncode: int, log: str) -> FuzzResult:
     return r
 
 
-def fuzz(name: str, seconds: int | None = None, runs: int | None = None, seed: int = 1, fresh: bool = False,
-         work: Path | None = None) -> FuzzResult:
+def fuzz(
+    name: str, seconds: int | None = None, runs: int | None = None, seed: int = 1, fresh: bool = False, work: Path | None = None
+) -> FuzzResult:
     """Fuzzes a target for a time or a number of runs, from its committed inputs and its work corpus."""
     exe = build(name)
     work = work or BUILD / name / "corpus"
@@ -201,8 +224,17 @@ def fuzz(name: str, seconds: int | None = None, runs: int | None = None, seed: i
     seeds = [str(folder / sub) for sub in ("corpus", "regressions") if (folder / sub).is_dir()]
     max_len = TARGETS[name].max_len
     limits += [f"-max_len={max_len}"] if max_len else []
-    command = [str(exe), *limits, f"-seed={seed}", f"-timeout={TIMEOUT_S}", "-print_final_stats=1",
-               f"-artifact_prefix={crashes}/", *_dict_args(name), str(work), *seeds]
+    command = [
+        str(exe),
+        *limits,
+        f"-seed={seed}",
+        f"-timeout={TIMEOUT_S}",
+        "-print_final_stats=1",
+        f"-artifact_prefix={crashes}/",
+        *_dict_args(name),
+        str(work),
+        *seeds,
+    ]
     result = subprocess.run(command, capture_output=True, text=True)
     return parse_log(name, result.returncode, result.stdout + result.stderr)
 
@@ -215,11 +247,14 @@ def line_coverage(name: str, corpus: list[Path]) -> tuple[int, int]:
     raw = out_dir / "cov.profraw"
     data = out_dir / "cov.profdata"
     env = {**os.environ, "LLVM_PROFILE_FILE": str(raw)}
-    subprocess.run([str(exe), "-runs=0", f"-timeout={TIMEOUT_S}", *map(str, corpus)], env=env,
-                   capture_output=True, check=True)
+    subprocess.run([str(exe), "-runs=0", f"-timeout={TIMEOUT_S}", *map(str, corpus)], env=env, capture_output=True, check=True)
     subprocess.run([tool("llvm-profdata"), "merge", "-sparse", str(raw), "-o", str(data)], check=True)
-    export = subprocess.run([tool("llvm-cov"), "export", "-summary-only", f"-instr-profile={data}", str(exe)],
-                            capture_output=True, text=True, check=True)
+    export = subprocess.run(
+        [tool("llvm-cov"), "export", "-summary-only", f"-instr-profile={data}", str(exe)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     covered = total = 0
     measured = TARGETS[name].measured or ("*",)
     for f in json.loads(export.stdout)["data"][0]["files"]:
@@ -232,17 +267,18 @@ def line_coverage(name: str, corpus: list[Path]) -> tuple[int, int]:
 
 def report(results: list[FuzzResult]) -> str:
     """A table of the runs' figures."""
-    lines = [f"{'target':<14} {'executions':>11} {'exec/s':>8} {'cov':>6} {'ft':>6} {'corpus':>7} "
-             f"{'lib lines covered':>22}  crashes"]
+    lines = [
+        f"{'target':<14} {'executions':>11} {'exec/s':>8} {'cov':>6} {'ft':>6} {'corpus':>7} {'lib lines covered':>22}  crashes"
+    ]
     for r in results:
         lc = "-"
         if r.line_coverage:
             covered, total = r.line_coverage
             lc = f"{covered}/{total} ({100.0 * covered / total:.1f}%)" if total else "0/0"
-        crashes = ", ".join(str(p) for p in r.crashes) if r.crashes else ("0" if r.returncode == 0
-                                                                          else f"exit {r.returncode}")
-        lines.append(f"{r.name:<14} {r.executions:>11} {r.exec_per_s:>8} {r.cov:>6} {r.ft:>6} {r.corpus_units:>7} "
-                     f"{lc:>22}  {crashes}")
+        crashes = ", ".join(str(p) for p in r.crashes) if r.crashes else ("0" if r.returncode == 0 else f"exit {r.returncode}")
+        lines.append(
+            f"{r.name:<14} {r.executions:>11} {r.exec_per_s:>8} {r.cov:>6} {r.ft:>6} {r.corpus_units:>7} {lc:>22}  {crashes}"
+        )
     return "\n".join(lines)
 
 
@@ -288,8 +324,7 @@ def main(argv: list[str] | None = None) -> int:
             r = fuzz(name, seconds=args.seconds, fresh=args.fresh)
             if not args.no_coverage:
                 folder = TARGETS[name].folder
-                corpus = [BUILD / name / "corpus", *(folder / s for s in ("corpus", "regressions")
-                                                      if (folder / s).is_dir())]
+                corpus = [BUILD / name / "corpus", *(folder / s for s in ("corpus", "regressions") if (folder / s).is_dir())]
                 r.line_coverage = line_coverage(name, corpus)
             results.append(r)
             if r.returncode != 0:

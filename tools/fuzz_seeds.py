@@ -53,8 +53,9 @@ def drive_seeds(vectors: dict) -> dict[str, bytes]:
             seeds[f"{group}-{i:02d}"] = v["bytes"].encode("latin-1")
     seeds["framed-get"] = _frame(1, "get") + _frame(2, "get kp") + _frame(0xAB, "set kp 2.5")
     seeds["calibrate"] = _session("calibrate", TICK * 60, "status")
-    seeds["run-stop"] = _session("calibrate", TICK * 60, "set amp_deg 20", "set freq_hz 1", "run", TICK * 8,
-                                 "status", "stop", TICK * 8, "status")
+    seeds["run-stop"] = _session(
+        "calibrate", TICK * 60, "set amp_deg 20", "set freq_hz 1", "run", TICK * 8, "status", "stop", TICK * 8, "status"
+    )
     seeds["telemetry-save"] = _session("telemetry 50", TICK * 2, "save", "telemetry 0", "id", "help")
     seeds["overlong"] = b"set " + b"x" * 80 + b"\n" + _frame(3, "status")
     return seeds
@@ -67,8 +68,9 @@ def logger_seeds(vectors: dict) -> dict[str, bytes]:
     seeds["ls-read"] = _session("ls", "ls 1", "read LOG00001.BIN 0 4096", "read LOG00001.BIN 25000 1000")
     seeds["framed-read"] = _frame(7, "read LOG00001.BIN 512 700") + _frame(8, "status")
     seeds["rm"] = _session("rm LOG00001.BIN", "ls", "rm LOG00001.BIN")
-    seeds["log"] = _session("set file_mb 1", "rm LOG00001.BIN", "start T0042", TICK * 40, "status", "stop", "ls",
-                            "read LOG00002.BIN 0 2048")
+    seeds["log"] = _session(
+        "set file_mb 1", "rm LOG00001.BIN", "start T0042", TICK * 40, "status", "stop", "ls", "read LOG00002.BIN 0 2048"
+    )
     seeds["rtc-zero-save"] = _session("rtc 1700000000", "rtc", "zero", "save", "get", "selftest", "id", "help")
     return seeds
 
@@ -98,15 +100,14 @@ def param_seeds(spec) -> dict[str, bytes]:
 
 
 def _run(cmd: list[str], **kwargs) -> None:
-    subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "MTOOLS_SKIP_CHECK": "1", "TZ": "UTC"},
-                   **kwargs)
+    subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "MTOOLS_SKIP_CHECK": "1", "TZ": "UTC"}, **kwargs)
 
 
 def _sparse(image: bytes, offset_blocks: int = 0) -> bytes:
     """The fat32 target's input: (block number, block) records of the image's non-zero blocks."""
     out = b""
     for n in range(len(image) // BLOCK):
-        block = image[n * BLOCK:(n + 1) * BLOCK]
+        block = image[n * BLOCK : (n + 1) * BLOCK]
         if block.count(0) != BLOCK:
             out += struct.pack("<I", n + offset_blocks) + block
     return out
@@ -116,8 +117,25 @@ def _fat_volume(tmp: Path, name: str, kib: int, spc: int, files: dict[str, bytes
     """A FAT32 volume made by mkfs.fat, its files put in by mcopy with a fixed time (then one deleted)."""
     img = tmp / f"{name}.img"
     img.unlink(missing_ok=True)
-    _run(["mkfs.fat", "-F", "32", "-C", "--invariant", "-i", "1A2B3C4D", "-n", "LANDFISH", "-s", str(spc), "-R", "8",
-          str(img), str(kib)])
+    _run(
+        [
+            "mkfs.fat",
+            "-F",
+            "32",
+            "-C",
+            "--invariant",
+            "-i",
+            "1A2B3C4D",
+            "-n",
+            "LANDFISH",
+            "-s",
+            str(spc),
+            "-R",
+            "8",
+            str(img),
+            str(kib),
+        ]
+    )
     for fname, data in files.items():
         src = tmp / fname.rstrip("/")
         if fname.endswith("/"):
@@ -137,8 +155,13 @@ def _mbr(start_block: int, blocks: int, kind: int = 0x0C) -> bytes:
 
 
 def fat32_seeds() -> dict[str, bytes]:
-    files = {"LOG00001.BIN": bytes(range(256)) * 10, "A long file name.txt": b"landfish\n", "DATA/": b"",
-             "LOG00002.BIN": b"\x5a" * 3000, "GONE.BIN": b"x" * 600}
+    files = {
+        "LOG00001.BIN": bytes(range(256)) * 10,
+        "A long file name.txt": b"landfish\n",
+        "DATA/": b"",
+        "LOG00002.BIN": b"\x5a" * 3000,
+        "GONE.BIN": b"x" * 600,
+    }
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
         floppy = _fat_volume(t, "floppy", FAT32_MIN_KIB, 1, files, "GONE.BIN")
@@ -162,8 +185,15 @@ def _rig_layout(volume_block: int = 64, card_blocks: int = 4096) -> dict[str, in
         fat_blocks += 1
     fat = volume_block + reserved
     data = fat + 2 * fat_blocks
-    return {"boot": volume_block, "fsinfo": volume_block + 1, "fat": fat, "fat2": fat + fat_blocks, "root": data,
-            "log": data + 1, "log_blocks": 50}
+    return {
+        "boot": volume_block,
+        "fsinfo": volume_block + 1,
+        "fat": fat,
+        "fat2": fat + fat_blocks,
+        "root": data,
+        "log": data + 1,
+        "log_blocks": 50,
+    }
 
 
 def _patch(block: int, offset: int, data: bytes) -> bytes:
@@ -196,8 +226,7 @@ def logger_card_seeds() -> dict[str, bytes]:
 def sd_seeds() -> dict[str, bytes]:
     # Header only: flags, block (LE), blocks per session, split, reserved; no stream: the fake card's own answers.
     seeds = {}
-    for name, flags in (("sdhc", 0x00), ("sdhc-bulk", 0x02), ("sdsc-v2", 0x04), ("sdsc-v1-bulk", 0x0A),
-                        ("sdhc-wrap", 0x12)):
+    for name, flags in (("sdhc", 0x00), ("sdhc-bulk", 0x02), ("sdsc-v2", 0x04), ("sdsc-v1-bulk", 0x0A), ("sdhc-wrap", 0x12)):
         seeds[name] = bytes([flags]) + struct.pack("<H", 5) + bytes([3, 100, 0])
     seeds["last-block"] = bytes([0x02]) + struct.pack("<H", 1023) + bytes([1, 255, 0])
     seeds["beyond"] = bytes([0x00]) + struct.pack("<H", 4000) + bytes([0, 0, 0])

@@ -15,8 +15,15 @@ _HERE = Path(__file__).parent
 # its tests.
 SOURCE_PATHS = tuple(
     _HERE / name
-    for name in ("landfish_bridge.c", "landfish_bridge_spi.c", "landfish_bridge_twi.c", "landfish_bridge_extint.c",
-                 "landfish_bridge_irq.c", "sd_card.c", "ls7366r.c")
+    for name in (
+        "landfish_bridge.c",
+        "landfish_bridge_spi.c",
+        "landfish_bridge_twi.c",
+        "landfish_bridge_extint.c",
+        "landfish_bridge_irq.c",
+        "sd_card.c",
+        "ls7366r.c",
+    )
 )
 HEADER_PATHS = tuple(_HERE / name for name in ("landfish_bridge.h", "landfish_bridge_internal.h", "sd_card.h", "ls7366r.h"))
 LIBRARY_NAME = "liblandfish_bridge.so"

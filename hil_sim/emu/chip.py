@@ -178,8 +178,7 @@ class Chip:
 
     def __init__(self, mcu: str, freq_hz: int, elf_path, log_level: int = 2):
         if os.environ.get(NO_EMULATOR_ENV):
-            raise EmulatorError(f"the AVR emulator is switched off here ({NO_EMULATOR_ENV} is set): this needs a "
-                                "virtual board")
+            raise EmulatorError(f"the AVR emulator is switched off here ({NO_EMULATOR_ENV} is set): this needs a virtual board")
         self._lib = load_bridge()
         self.mcu = mcu
         self.freq_hz = int(freq_hz)
@@ -489,8 +488,12 @@ class Chip:
         count in its outer one's too. None: all interrupts, and the cycles any of them was running (nested ones
         counted once), the CPU's time in interrupts."""
         entries, cycles = ctypes.c_uint64(), ctypes.c_uint64()
-        if self._lib.bridge_irq_counts(self._h(), -1 if vector is None else int(vector), ctypes.byref(entries),
-                                       ctypes.byref(cycles)) != 0:
+        if (
+            self._lib.bridge_irq_counts(
+                self._h(), -1 if vector is None else int(vector), ctypes.byref(entries), ctypes.byref(cycles)
+            )
+            != 0
+        ):
             raise EmulatorError(f"no interrupt vector {vector}")
         return IrqCounts(entries.value, cycles.value)
 

@@ -114,10 +114,10 @@ class Ls7366rModel:
         c = np.ascontiguousarray(cycles, dtype=np.uint64)
         if c.size == 0:
             return
-        ch = np.ascontiguousarray(channels if np.shape(channels) == c.shape else np.broadcast_to(channels, c.shape),
-                                  dtype=np.uint8)  # broadcast only a scalar: it costs more than the copy per slice
-        lv = np.ascontiguousarray(levels if np.shape(levels) == c.shape else np.broadcast_to(levels, c.shape),
-                                  dtype=np.uint8)
+        ch = np.ascontiguousarray(
+            channels if np.shape(channels) == c.shape else np.broadcast_to(channels, c.shape), dtype=np.uint8
+        )  # broadcast only a scalar: it costs more than the copy per slice
+        lv = np.ascontiguousarray(levels if np.shape(levels) == c.shape else np.broadcast_to(levels, c.shape), dtype=np.uint8)
         code = self._lib.ls7366r_push_edges(self._handle(), c.size, c.ctypes.data, ch.ctypes.data, lv.ctypes.data)
         if code == -1:
             raise EmulatorError("LS7366R input edges must come in time order")

@@ -110,14 +110,27 @@ def generate() -> str:
     mass, forcing = mass_and_forcing()
     state = ("theta", "u", "phi", "phid", "p")
     text = HEADER.format(param_order=repr(MODEL_PARAM_ORDER))
-    text += _function("mass_forcing", state, "(M11, M12, M21, M22, F1, F2) of M [udot, phidd] = F + [0, tau].",
-                      [mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1], forcing[0], forcing[1]])
-    text += _function("heading_rate", ("u", "phi", "phid", "p"), "thetadot (rad/s) from the tail's no-slip constraint.",
-                      [heading_rate(u, phi, phid)])
-    text += _function("tail_wheel_speed", ("u", "phi", "phid", "p"), "The tail's speed along its heading (m/s).",
-                      [virtual_power.tail_wheel_speed(theta, u, phi, phid)])
-    text += _function("kinetic_energy", state, "Kinetic energy of both bodies (J).",
-                      [virtual_power.kinetic_energy(theta, u, phi, phid)])
+    text += _function(
+        "mass_forcing",
+        state,
+        "(M11, M12, M21, M22, F1, F2) of M [udot, phidd] = F + [0, tau].",
+        [mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1], forcing[0], forcing[1]],
+    )
+    text += _function(
+        "heading_rate",
+        ("u", "phi", "phid", "p"),
+        "thetadot (rad/s) from the tail's no-slip constraint.",
+        [heading_rate(u, phi, phid)],
+    )
+    text += _function(
+        "tail_wheel_speed",
+        ("u", "phi", "phid", "p"),
+        "The tail's speed along its heading (m/s).",
+        [virtual_power.tail_wheel_speed(theta, u, phi, phid)],
+    )
+    text += _function(
+        "kinetic_energy", state, "Kinetic energy of both bodies (J).", [virtual_power.kinetic_energy(theta, u, phi, phid)]
+    )
     return text + SOLVERS
 
 

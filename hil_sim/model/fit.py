@@ -42,9 +42,9 @@ from hil_sim.params import Params
 
 LOSS_NAMES = ("mu_k", "c1", "c2", "Cd1", "Cd2")
 DEFAULT_FIT = ("c1", "c2")
-OSCILLATION_HARMONIC = 2   # the head's speed oscillates mostly at twice the tail frequency
-BASIS_HARMONICS = 3        # harmonics in the distance fit (orthogonal over whole periods; 1 and 3 soak up asymmetry)
-MODEL_RATE_HZ = 200.0      # the model's step divides 1 / this
+OSCILLATION_HARMONIC = 2  # the head's speed oscillates mostly at twice the tail frequency
+BASIS_HARMONICS = 3  # harmonics in the distance fit (orthogonal over whole periods; 1 and 3 soak up asymmetry)
+MODEL_RATE_HZ = 200.0  # the model's step divides 1 / this
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,31 +160,45 @@ class FitResult:
     correlation: np.ndarray
     correlation_mean_only: np.ndarray
     condition_number: float
-    rms_speed_error: float         # RMS (model - measured) mean speed at the fit, over the RMS mean speed
-    rms_oscillation_error: float   # the same for the oscillation's parts
+    rms_speed_error: float  # RMS (model - measured) mean speed at the fit, over the RMS mean speed
+    rms_oscillation_error: float  # the same for the oscillation's parts
     trials: list[FitTrial]
     model: list[HeadSpeed]
     params: Params
 
     def as_dict(self) -> dict:
         """JSON fields."""
+
         def matrix(m):
             return [[None if not math.isfinite(v) else float(v) for v in row] for row in m]
 
         rows = []
         for trial, model in zip(self.trials, self.model):
             m = trial.measured
-            rows.append({"trial_id": trial.trial_id, "freq_hz": trial.freq_hz, "amp_deg": trial.amp_deg,
-                         "u0_m_s": trial.u0_m_s, "speed_measured_m_s": m.mean_m_s, "speed_model_m_s": model.mean_m_s,
-                         "relative_error": model.mean_m_s / m.mean_m_s - 1,
-                         "oscillation_measured_m_s": [m.osc_cos_m_s, m.osc_sin_m_s],
-                         "oscillation_model_m_s": [model.osc_cos_m_s, model.osc_sin_m_s]})
-        return {"fitted": dict(self.values), "std_errors": {n: (None if not math.isfinite(v) else v)
-                                                             for n, v in self.std_errors.items()},
-                "names": list(self.names), "correlation": matrix(self.correlation),
-                "correlation_mean_only": matrix(self.correlation_mean_only), "condition_number": self.condition_number,
-                "rms_speed_error": self.rms_speed_error, "rms_oscillation_error": self.rms_oscillation_error,
-                "trials": rows}
+            rows.append(
+                {
+                    "trial_id": trial.trial_id,
+                    "freq_hz": trial.freq_hz,
+                    "amp_deg": trial.amp_deg,
+                    "u0_m_s": trial.u0_m_s,
+                    "speed_measured_m_s": m.mean_m_s,
+                    "speed_model_m_s": model.mean_m_s,
+                    "relative_error": model.mean_m_s / m.mean_m_s - 1,
+                    "oscillation_measured_m_s": [m.osc_cos_m_s, m.osc_sin_m_s],
+                    "oscillation_model_m_s": [model.osc_cos_m_s, model.osc_sin_m_s],
+                }
+            )
+        return {
+            "fitted": dict(self.values),
+            "std_errors": {n: (None if not math.isfinite(v) else v) for n, v in self.std_errors.items()},
+            "names": list(self.names),
+            "correlation": matrix(self.correlation),
+            "correlation_mean_only": matrix(self.correlation_mean_only),
+            "condition_number": self.condition_number,
+            "rms_speed_error": self.rms_speed_error,
+            "rms_oscillation_error": self.rms_oscillation_error,
+            "trials": rows,
+        }
 
 
 def _check_names(names: tuple[str, ...], n_trials: int) -> None:
@@ -274,10 +288,19 @@ def fit_losses(params: Params, trials: Sequence[FitTrial], names: Sequence[str] 
     std, corr = _covariance(jac, free, sigma2)
     _, corr_mean = _covariance(jac[:n_trials], free, sigma2)
     r_mean, r_osc = errors(solution.x)
-    return FitResult(names, {n: getattr(fitted, n) for n in names}, dict(zip(names, map(float, std))), corr, corr_mean,
-                     _condition(jac[:, free], (solution.x * scale)[free]) if free.any() else math.nan,
-                     float(np.sqrt(np.mean(r_mean**2))),
-                     float(np.sqrt(np.mean(r_osc**2))), trials, model_head_speeds(fitted, trials, inputs), fitted)
+    return FitResult(
+        names,
+        {n: getattr(fitted, n) for n in names},
+        dict(zip(names, map(float, std))),
+        corr,
+        corr_mean,
+        _condition(jac[:, free], (solution.x * scale)[free]) if free.any() else math.nan,
+        float(np.sqrt(np.mean(r_mean**2))),
+        float(np.sqrt(np.mean(r_osc**2))),
+        trials,
+        model_head_speeds(fitted, trials, inputs),
+        fitted,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -297,8 +320,14 @@ class Identifiability:
     relative_std_with_oscillation: np.ndarray
 
 
-def identifiability(params: Params, trials: Sequence[FitTrial], names: Sequence[str] = DEFAULT_FIT,
-                    sigma_mean: float = 1e-4, sigma_oscillation: float = 1e-4, rel_step: float = 1e-3) -> Identifiability:
+def identifiability(
+    params: Params,
+    trials: Sequence[FitTrial],
+    names: Sequence[str] = DEFAULT_FIT,
+    sigma_mean: float = 1e-4,
+    sigma_oscillation: float = 1e-4,
+    rel_step: float = 1e-3,
+) -> Identifiability:
     """The model's sensitivities at params, by forward differences of rel_step of each coefficient's size.
 
     sigma_mean, sigma_oscillation: the errors of the mean speed and of each oscillation part, over the
@@ -312,8 +341,7 @@ def identifiability(params: Params, trials: Sequence[FitTrial], names: Sequence[
 
     def features(p: Params) -> tuple[np.ndarray, np.ndarray]:
         model = model_head_speeds(p, trials, inputs)
-        return (np.array([m.mean_m_s for m in model]),
-                np.array([[m.osc_cos_m_s, m.osc_sin_m_s] for m in model]).ravel())
+        return (np.array([m.mean_m_s for m in model]), np.array([[m.osc_cos_m_s, m.osc_sin_m_s] for m in model]).ravel())
 
     mean0, osc0 = features(params)
     speed_scale = float(np.sqrt(np.mean(mean0**2)))

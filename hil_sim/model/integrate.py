@@ -42,10 +42,12 @@ def rk4_torque(state0, tau, h, n_steps, p, out):
             break
         i = 2 * k
         a1, b1, c1, d1, e1, f1 = torque_rhs(th, u, ph, phd, tau[i], p)
-        a2, b2, c2, d2, e2, f2 = torque_rhs(th + 0.5 * h * c1, u + 0.5 * h * d1, ph + 0.5 * h * e1, phd + 0.5 * h * f1,
-                                            tau[i + 1], p)
-        a3, b3, c3, d3, e3, f3 = torque_rhs(th + 0.5 * h * c2, u + 0.5 * h * d2, ph + 0.5 * h * e2, phd + 0.5 * h * f2,
-                                            tau[i + 1], p)
+        a2, b2, c2, d2, e2, f2 = torque_rhs(
+            th + 0.5 * h * c1, u + 0.5 * h * d1, ph + 0.5 * h * e1, phd + 0.5 * h * f1, tau[i + 1], p
+        )
+        a3, b3, c3, d3, e3, f3 = torque_rhs(
+            th + 0.5 * h * c2, u + 0.5 * h * d2, ph + 0.5 * h * e2, phd + 0.5 * h * f2, tau[i + 1], p
+        )
         a4, b4, c4, d4, e4, f4 = torque_rhs(th + h * c3, u + h * d3, ph + h * e3, phd + h * f3, tau[i + 2], p)
         x += h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
         y += h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)

@@ -101,8 +101,8 @@ class SampledPhi:
         return spline(t_s), spline(t_s, 1), spline(t_s, 2)
 
 
-SMOOTH_KNOTS_PER_PERIOD = 40   # knots of the smoothed phi per tail period: 25 ms at 1 Hz, 12.5 ms at 2 Hz (docs/study.md)
-SMOOTH_DEGREE = 5              # quintic: phidd is C3
+SMOOTH_KNOTS_PER_PERIOD = 40  # knots of the smoothed phi per tail period: 25 ms at 1 Hz, 12.5 ms at 2 Hz (docs/study.md)
+SMOOTH_DEGREE = 5  # quintic: phidd is C3
 
 
 @dataclasses.dataclass(frozen=True)

@@ -14,11 +14,11 @@ from hil_sim.model import generated_rhs as rhs
 from hil_sim.model.integrate import half_step_times, rk4_imposed, rk4_torque
 from hil_sim.params import Params
 
-STEPS_PER_PERIOD = 64      # RK4 steps per tail period at least
-MAX_STEP_S = 0.005         # and never longer than this
+STEPS_PER_PERIOD = 64  # RK4 steps per tail period at least
+MAX_STEP_S = 0.005  # and never longer than this
 COULOMB_STEP_FACTOR = 4.0  # h <= eps_v / (COULOMB_STEP_FACTOR mu_k g): the smoothed sign is stiff
-BYTES_PER_STEP = 88        # the input (phi, phid, phidd at every half step) and the state, float64
-MAX_RUN_BYTES = 2 << 30    # a run needing more memory than this is refused before it starts
+BYTES_PER_STEP = 88  # the input (phi, phid, phidd at every half step) and the state, float64
+MAX_RUN_BYTES = 2 << 30  # a run needing more memory than this is refused before it starts
 
 
 @dataclasses.dataclass
@@ -43,8 +43,18 @@ class Trajectory:
 
     def columns(self) -> dict[str, np.ndarray]:
         """The CSV columns: t, x, y, theta, phi, u, x2, y2, phid, tau."""
-        return {"t": self.t_s, "x": self.x_m, "y": self.y_m, "theta": self.theta_rad, "phi": self.phi_rad,
-                "u": self.u_m_s, "x2": self.x2_m, "y2": self.y2_m, "phid": self.phid_rad_s, "tau": self.tau_n_m}
+        return {
+            "t": self.t_s,
+            "x": self.x_m,
+            "y": self.y_m,
+            "theta": self.theta_rad,
+            "phi": self.phi_rad,
+            "u": self.u_m_s,
+            "x2": self.x2_m,
+            "y2": self.y2_m,
+            "phid": self.phid_rad_s,
+            "tau": self.tau_n_m,
+        }
 
 
 def tail_position(params: Params, x_m, y_m, theta_rad, phi_rad) -> tuple[np.ndarray, np.ndarray]:
@@ -71,8 +81,10 @@ def step_plan(params: Params, period_s: float | None, duration_s: float, rate_hz
     need = (samples * substeps + 1) * BYTES_PER_STEP
     if need > MAX_RUN_BYTES:
         longest_s = MAX_RUN_BYTES / BYTES_PER_STEP / substeps / rate_hz
-        raise InputError(f"a {duration_s:g} s run needs about {need / 2**30:.1f} GiB of memory (at most "
-                         f"{MAX_RUN_BYTES / 2**30:g} GiB: up to about {longest_s:,.0f} s of this gait)")
+        raise InputError(
+            f"a {duration_s:g} s run needs about {need / 2**30:.1f} GiB of memory (at most "
+            f"{MAX_RUN_BYTES / 2**30:g} GiB: up to about {longest_s:,.0f} s of this gait)"
+        )
     return interval / substeps, substeps, samples
 
 
@@ -83,8 +95,14 @@ def _check_input_covers(phi_input, duration_s: float) -> None:
         raise InputError(f"the phi samples end at {end:g} s, before the run's {duration_s:g} s")
 
 
-def simulate(params: Params, phi_input, duration_s: float, rate_hz: float = 200.0,
-             start: tuple[float, float, float] = (0.0, 0.0, 0.0), u0_m_s: float = 0.0) -> Trajectory:
+def simulate(
+    params: Params,
+    phi_input,
+    duration_s: float,
+    rate_hz: float = 200.0,
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    u0_m_s: float = 0.0,
+) -> Trajectory:
     """Form (a): integrate with phi(t) imposed, from `start` = (x, y, theta) and forward speed u0.
 
     Returns the trajectory sampled at rate_hz (RK4 with a step that divides 1/rate_hz).
@@ -94,17 +112,24 @@ def simulate(params: Params, phi_input, duration_s: float, rate_hz: float = 200.
     n_steps = samples * substeps
     phi, phid, phidd = phi_input.evaluate(half_step_times(h, n_steps))
     out = np.empty((n_steps + 1, 5))
-    rk4_imposed(float(start[0]), float(start[1]), float(start[2]), float(u0_m_s), phi, phid, phidd, h, n_steps,
-                params.model_vector(), out)
+    rk4_imposed(
+        float(start[0]), float(start[1]), float(start[2]), float(u0_m_s), phi, phid, phidd, h, n_steps, params.model_vector(), out
+    )
     keep = slice(0, n_steps + 1, substeps)
     t = np.arange(samples + 1) / rate_hz
-    return _trajectory(params, t, out[keep, 0], out[keep, 1], out[keep, 2], out[keep, 3],
-                       phi[::2][keep], phid[::2][keep], out[keep, 4])
+    return _trajectory(
+        params, t, out[keep, 0], out[keep, 1], out[keep, 2], out[keep, 3], phi[::2][keep], phid[::2][keep], out[keep, 4]
+    )
 
 
-def simulate_torque(params: Params, tau_n_m: Callable[[np.ndarray], np.ndarray], duration_s: float,
-                    rate_hz: float = 200.0, start: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-                    period_s: float | None = None) -> Trajectory:
+def simulate_torque(
+    params: Params,
+    tau_n_m: Callable[[np.ndarray], np.ndarray],
+    duration_s: float,
+    rate_hz: float = 200.0,
+    start: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    period_s: float | None = None,
+) -> Trajectory:
     """Form (b): integrate with the joint torque tau(t) (a vectorized function of t) as input.
 
     `start` is the full state (x, y, theta, u, phi, phid).
@@ -120,8 +145,15 @@ def simulate_torque(params: Params, tau_n_m: Callable[[np.ndarray], np.ndarray],
     return _trajectory(params, t, o[:, 0], o[:, 1], o[:, 2], o[:, 3], o[:, 4], o[:, 5], tau[::2][keep])
 
 
-def simulate_scipy(params: Params, phi_input, duration_s: float, rate_hz: float = 200.0,
-                   method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12) -> Trajectory:
+def simulate_scipy(
+    params: Params,
+    phi_input,
+    duration_s: float,
+    rate_hz: float = 200.0,
+    method: str = "DOP853",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+) -> Trajectory:
     """Form (a) with SciPy's adaptive solve_ivp on the same generated right-hand side (the cross-check)."""
     _check_input_covers(phi_input, duration_s)
     p = params.model_vector()
@@ -144,5 +176,15 @@ def simulate_scipy(params: Params, phi_input, duration_s: float, rate_hz: float 
 def _trajectory(params, t, x, y, theta, u, phi, phid, tau) -> Trajectory:
     """Bundle the arrays (copies, so views of work buffers do not leak) with the tail position."""
     x2, y2 = tail_position(params, x, y, theta, phi)
-    return Trajectory(t_s=t, x_m=np.array(x), y_m=np.array(y), theta_rad=np.array(theta), u_m_s=np.array(u),
-                      phi_rad=np.array(phi), phid_rad_s=np.array(phid), tau_n_m=np.array(tau), x2_m=x2, y2_m=y2)
+    return Trajectory(
+        t_s=t,
+        x_m=np.array(x),
+        y_m=np.array(y),
+        theta_rad=np.array(theta),
+        u_m_s=np.array(u),
+        phi_rad=np.array(phi),
+        phid_rad_s=np.array(phid),
+        tau_n_m=np.array(tau),
+        x2_m=x2,
+        y2_m=y2,
+    )

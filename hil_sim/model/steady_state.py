@@ -11,8 +11,8 @@ from scipy.interpolate import CubicHermiteSpline
 from hil_sim.errors import InputError
 
 DEFAULT_WINDOW_S = (15.0, 35.0)
-STEADY_TOLERANCE = 0.05       # halves of the window may differ by this fraction of their mean speed
-STEADY_ABS_TOL_M_S = 1e-6     # below this both halves count as at rest
+STEADY_TOLERANCE = 0.05  # halves of the window may differ by this fraction of their mean speed
+STEADY_ABS_TOL_M_S = 1e-6  # below this both halves count as at rest
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,7 +33,6 @@ class SteadyState:
         return dataclasses.asdict(self)
 
 
-
 def check_window(window_s: tuple[float, float], duration_s: float, longest_period_s: float | None = None) -> None:
     """Refuse a steady window that a run of duration_s cannot hold (InputError, one line): its end before its start,
     outside 0..duration_s, or shorter than the longest period it must average over."""
@@ -45,6 +44,7 @@ def check_window(window_s: tuple[float, float], duration_s: float, longest_perio
     if longest_period_s is not None and t1 - t0 < longest_period_s:
         raise InputError(f"window {t0:g} to {t1:g} s is shorter than one period ({longest_period_s:g} s)")
 
+
 def _position_at(t_s: np.ndarray, x_m: np.ndarray, xdot_m_s: np.ndarray | None, times: np.ndarray) -> np.ndarray:
     """x at `times`: cubic Hermite when the velocity is known (model runs), linear otherwise (measurements)."""
     if xdot_m_s is not None:
@@ -52,8 +52,14 @@ def _position_at(t_s: np.ndarray, x_m: np.ndarray, xdot_m_s: np.ndarray | None, 
     return np.interp(times, t_s, x_m)
 
 
-def steady_state_velocity(t_s, x_m, period_s: float, window_s: tuple[float, float] = DEFAULT_WINDOW_S,
-                          xdot_m_s=None, tolerance: float = STEADY_TOLERANCE) -> SteadyState:
+def steady_state_velocity(
+    t_s,
+    x_m,
+    period_s: float,
+    window_s: tuple[float, float] = DEFAULT_WINDOW_S,
+    xdot_m_s=None,
+    tolerance: float = STEADY_TOLERANCE,
+) -> SteadyState:
     """Mean of xdot over the largest whole number n of tail periods T in the window, from its start.
 
     v_ss = (x(t0 + nT) - x(t0)) / (nT). The run counts as steady when the mean velocities of the
@@ -77,8 +83,9 @@ def steady_state_velocity(t_s, x_m, period_s: float, window_s: tuple[float, floa
     x0, x_half, x_second, x_end = _position_at(t_s, x_m, xdot_m_s, np.minimum(marks, t_s[-1]))
     v_ss = (x_end - x0) / (n * period_s)
     if half == 0:
-        return SteadyState(float(v_ss), False, n, t0, float(marks[-1]), math.nan, math.nan,
-                           "window holds fewer than two tail periods")
+        return SteadyState(
+            float(v_ss), False, n, t0, float(marks[-1]), math.nan, math.nan, "window holds fewer than two tail periods"
+        )
     v1 = (x_half - x0) / (half * period_s)
     v2 = (x_end - x_second) / (half * period_s)
     spread = abs(v1 - v2)

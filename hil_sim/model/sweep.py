@@ -79,7 +79,7 @@ def validate_grid(spec: SweepSpec, freqs_hz: Sequence[float], amps_deg: Sequence
 def _chunks(trials: list, n_chunks: int) -> list[list]:
     """Split trials into at most n_chunks contiguous pieces of near-equal size."""
     size = max(1, math.ceil(len(trials) / max(1, n_chunks)))
-    return [trials[i:i + size] for i in range(0, len(trials), size)]
+    return [trials[i : i + size] for i in range(0, len(trials), size)]
 
 
 def _local_results(spec, chunks: list[list], workers: int, run_chunk=_run_chunk) -> Iterator[list]:
@@ -113,8 +113,9 @@ def _dask_results(spec, chunks: list[list], address: str, run_chunk=_run_chunk) 
         client.close()
 
 
-def parallel_map(run_chunk, spec, trials: list, workers: int | None = None, scheduler: str | None = None,
-                 progress: bool | None = None) -> list:
+def parallel_map(
+    run_chunk, spec, trials: list, workers: int | None = None, scheduler: str | None = None, progress: bool | None = None
+) -> list:
     """run_chunk(spec, chunk) -> list of results, over `trials` in chunks: on local forked processes (default:
     all cores) or a dask.distributed scheduler, with the same chunking and progress bar as run_sweep.
     The results come in the order the chunks finish. Compile (run one trial) before calling it, so
@@ -135,9 +136,15 @@ def parallel_map(run_chunk, spec, trials: list, workers: int | None = None, sche
     return out
 
 
-def run_sweep(spec: SweepSpec, freqs_hz: Sequence[float] = PAPER_FREQS_HZ, amps_deg: Sequence[float] = PAPER_AMPS_DEG,
-              workers: int | None = None, scheduler: str | None = None, progress: bool | None = None,
-              note: Callable[[str], None] | None = None) -> list[SweepRow]:
+def run_sweep(
+    spec: SweepSpec,
+    freqs_hz: Sequence[float] = PAPER_FREQS_HZ,
+    amps_deg: Sequence[float] = PAPER_AMPS_DEG,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    note: Callable[[str], None] | None = None,
+) -> list[SweepRow]:
     """Every (frequency, amplitude) trial, sorted by frequency then amplitude.
 
     workers: local processes (default: all cores); scheduler: a dask.distributed address instead.
@@ -157,8 +164,10 @@ def run_sweep(spec: SweepSpec, freqs_hz: Sequence[float] = PAPER_FREQS_HZ, amps_
     estimate_s = each_s * len(trials) / (1 if scheduler else min(workers, len(trials)))
     if note is not None and estimate_s > LONG_SWEEP_S:
         where = "on the cluster" if scheduler else f"on {min(workers, len(trials))} worker(s)"
-        note(f"sweeping {len(trials):,} trials {where}: about {_duration_text(estimate_s)} "
-             f"(one trial took {each_s:.2f} s here); Ctrl-C stops it")
+        note(
+            f"sweeping {len(trials):,} trials {where}: about {_duration_text(estimate_s)} "
+            f"(one trial took {each_s:.2f} s here); Ctrl-C stops it"
+        )
     rows = parallel_map(_run_chunk, spec, trials, workers=workers, scheduler=scheduler, progress=progress)
     return sorted(rows, key=lambda row: (row.freq_hz, row.amp_deg))
 

@@ -49,16 +49,16 @@ from hil_sim.params import Params
 from hil_sim.plant.sensors.lsm9ds1 import G0_M_S2, misalignment
 
 EARTH_FIELD_GAUSS = (0.20, 0.02, -0.43)  # about Europe's, in the frame of a level body heading +x (logger_rig's value)
-FIRMWARE_AG_ODR_HZ = 238.0   # the logger firmware's accelerometer/gyroscope rate (firmware/lib/sensors/lsm9ds1.cpp)
+FIRMWARE_AG_ODR_HZ = 238.0  # the logger firmware's accelerometer/gyroscope rate (firmware/lib/sensors/lsm9ds1.cpp)
 # Noise: assumed (see the module docstring). White noise over a bandwidth of ODR / 2.
-ACCEL_NOISE_UG_RTHZ = 200.0      # micro-g per sqrt(Hz): 2.2 mg RMS at 238 Hz
-GYRO_NOISE_DPS_RTHZ = 0.015      # dps per sqrt(Hz): 0.16 dps RMS at 238 Hz
-MAG_NOISE_MGAUSS = 3.0           # mgauss RMS per sample (the firmware reads the magnetometer at 80 Hz)
+ACCEL_NOISE_UG_RTHZ = 200.0  # micro-g per sqrt(Hz): 2.2 mg RMS at 238 Hz
+GYRO_NOISE_DPS_RTHZ = 0.015  # dps per sqrt(Hz): 0.16 dps RMS at 238 Hz
+MAG_NOISE_MGAUSS = 3.0  # mgauss RMS per sample (the firmware reads the magnetometer at 80 Hz)
 # Per-unit residuals after the bench calibration (magnitudes; signs and axes random, seeded).
-ACCEL_BIAS_RANGE_M_S2 = (0.05, 0.2)   # |bias| per axis, uniform in this range
+ACCEL_BIAS_RANGE_M_S2 = (0.05, 0.2)  # |bias| per axis, uniform in this range
 GYRO_BIAS_SIGMA_RAD_S = 0.01
-MAG_BIAS_SIGMA_GAUSS = 0.05           # hard iron: the motor, the steel rods
-MISALIGNMENT_SIGMA_DEG = 1.0          # roll, pitch and yaw of each board on its body, clipped at 3 sigma
+MAG_BIAS_SIGMA_GAUSS = 0.05  # hard iron: the motor, the steel rods
+MISALIGNMENT_SIGMA_DEG = 1.0  # roll, pitch and yaw of each board on its body, clipped at 3 sigma
 UNITS = ("head", "tail")
 
 
@@ -85,18 +85,27 @@ def _constraint(params: Params, phi_rad: float) -> tuple[float, float, float, fl
     l1, l2 = params.l1, params.l2
     s, c = math.sin(phi_rad), math.cos(phi_rad)
     d = l1 * c + l2
-    return -s / d, -l2 / d, -(l1 + l2 * c) / d ** 2, -l1 * l2 * s / d ** 2
+    return -s / d, -l2 / d, -(l1 + l2 * c) / d**2, -l1 * l2 * s / d**2
 
 
-def heading_accel(params: Params, u_m_s: float, phi_rad: float, phid_rad_s: float, udot_m_s2: float,
-                  phidd_rad_s2: float) -> float:
+def heading_accel(
+    params: Params, u_m_s: float, phi_rad: float, phid_rad_s: float, udot_m_s2: float, phidd_rad_s2: float
+) -> float:
     """thetaddot (rad/s^2), the time derivative of the no-slip heading rate."""
     a, b, a_phi, b_phi = _constraint(params, phi_rad)
     return a * udot_m_s2 + b * phidd_rad_s2 + phid_rad_s * (a_phi * u_m_s + b_phi * phid_rad_s)
 
 
-def body_accelerations(params: Params, u_m_s: float, phi_rad: float, phid_rad_s: float, udot_m_s2: float,
-                       phidd_rad_s2: float, head_offset_m=(0.0, 0.0), tail_offset_m=(0.0, 0.0)) -> tuple:
+def body_accelerations(
+    params: Params,
+    u_m_s: float,
+    phi_rad: float,
+    phid_rad_s: float,
+    udot_m_s2: float,
+    phidd_rad_s2: float,
+    head_offset_m=(0.0, 0.0),
+    tail_offset_m=(0.0, 0.0),
+) -> tuple:
     """Planar accelerations of the two IMU points, each in its own body frame, and the bodies' yaw rates.
 
     Returns ((head a_x, a_y), (tail a_x, a_y), (head w, tail w)) in m/s^2 and rad/s; offsets are each IMU's
@@ -134,7 +143,7 @@ def backward_derivative(t, f) -> float:
     if len(t) == 2:
         return (f[1] - f[0]) / (t[1] - t[0])
     h1, h2 = t[1] - t[0], t[2] - t[1]
-    return (f[0] * h2 / (h1 * (h1 + h2)) - f[1] * (h1 + h2) / (h1 * h2) + f[2] * (h1 + 2 * h2) / (h2 * (h1 + h2)))
+    return f[0] * h2 / (h1 * (h1 + h2)) - f[1] * (h1 + h2) / (h1 * h2) + f[2] * (h1 + 2 * h2) / (h2 * (h1 + h2))
 
 
 class BodyImus:
@@ -155,8 +164,14 @@ class BodyImus:
     it (a repeated query does not count twice); one earlier than the last raises InputError.
     """
 
-    def __init__(self, params: Params, head_offset_m=(0.0, 0.0), tail_offset_m=(0.0, 0.0),
-                 field_gauss=EARTH_FIELD_GAUSS, gravity_m_s2: float | None = None):
+    def __init__(
+        self,
+        params: Params,
+        head_offset_m=(0.0, 0.0),
+        tail_offset_m=(0.0, 0.0),
+        field_gauss=EARTH_FIELD_GAUSS,
+        gravity_m_s2: float | None = None,
+    ):
         self.params = params
         self.head_offset_m = _offset(head_offset_m, "head_offset_m")
         self.tail_offset_m = _offset(tail_offset_m, "tail_offset_m")
@@ -164,8 +179,19 @@ class BodyImus:
         self.gravity_m_s2 = float(params.g if gravity_m_s2 is None else gravity_m_s2)
         self._history: collections.deque = collections.deque(maxlen=3)
 
-    def sample(self, t_s: float, x_m: float, y_m: float, theta_rad: float, u_m_s: float, phi_rad: float,
-               phid_rad_s: float, *, udot_m_s2: float | None = None, phidd_rad_s2: float | None = None) -> SensorInputs:
+    def sample(
+        self,
+        t_s: float,
+        x_m: float,
+        y_m: float,
+        theta_rad: float,
+        u_m_s: float,
+        phi_rad: float,
+        phid_rad_s: float,
+        *,
+        udot_m_s2: float | None = None,
+        phidd_rad_s2: float | None = None,
+    ) -> SensorInputs:
         """The sensors' inputs at t_s for the plant's state (x, y unused: level ground is the same everywhere).
 
         udot_m_s2 and phidd_rad_s2, when given, replace the finite differences.
@@ -182,8 +208,9 @@ class BodyImus:
             udot_m_s2 = backward_derivative(t, [row[1] for row in h])
         if phidd_rad_s2 is None:
             phidd_rad_s2 = backward_derivative(t, [row[2] for row in h])
-        head_a, tail_a, (w1, w2) = body_accelerations(self.params, u_m_s, phi_rad, phid_rad_s, udot_m_s2, phidd_rad_s2,
-                                                      self.head_offset_m, self.tail_offset_m)
+        head_a, tail_a, (w1, w2) = body_accelerations(
+            self.params, u_m_s, phi_rad, phid_rad_s, udot_m_s2, phidd_rad_s2, self.head_offset_m, self.tail_offset_m
+        )
         g = self.gravity_m_s2
         head = ImuInputs((head_a[0], head_a[1], g), (0.0, 0.0, w1), field_in_body(self.field_gauss, theta_rad))
         tail = ImuInputs((tail_a[0], tail_a[1], g), (0.0, 0.0, w2), field_in_body(self.field_gauss, theta_rad + phi_rad))

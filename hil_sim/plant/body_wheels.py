@@ -52,9 +52,12 @@ def wheel_distances(params: Params, t_s, u_m_s, theta_rad, phi_rad, x2_m, y2_m) 
     heading2 = theta + np.asarray(phi_rad, float)
     x2dot, y2dot = np.gradient(np.asarray(x2_m, float), t), np.gradient(np.asarray(y2_m, float), t)
     v_rear = x2dot * np.cos(heading2) + y2dot * np.sin(heading2)
-    return WheelDistances(t, cumulative_trapezoid(u - half * thetadot, t, initial=0.0),
-                          cumulative_trapezoid(u + half * thetadot, t, initial=0.0),
-                          cumulative_trapezoid(v_rear, t, initial=0.0))
+    return WheelDistances(
+        t,
+        cumulative_trapezoid(u - half * thetadot, t, initial=0.0),
+        cumulative_trapezoid(u + half * thetadot, t, initial=0.0),
+        cumulative_trapezoid(v_rear, t, initial=0.0),
+    )
 
 
 def encoder_counts(params: Params, distance_m) -> np.ndarray:

@@ -37,13 +37,13 @@ import dataclasses
 from hil_sim.errors import InputError
 from hil_sim.model.jit import njit
 
-BRIDGE_HIGH_Z = 0     # outputs off
-BRIDGE_DRIVE = 1      # CW or CCW, direction +1 or -1
+BRIDGE_HIGH_Z = 0  # outputs off
+BRIDGE_DRIVE = 1  # CW or CCW, direction +1 or -1
 BRIDGE_BRAKE_VCC = 2  # INA = INB = 1
 BRIDGE_BRAKE_GND = 3  # INA = INB = 0
 
-VNH5019_CS_V_PER_A = 0.140       # V/A on Pololu's VNH5019 boards
-VNH5019_MAX_CURRENT_A = 30.0     # A, the VNH5019's maximum continuous output current
+VNH5019_CS_V_PER_A = 0.140  # V/A on Pololu's VNH5019 boards
+VNH5019_MAX_CURRENT_A = 30.0  # A, the VNH5019's maximum continuous output current
 
 
 def bridge_mode(ina: bool, inb: bool, en: bool = True) -> tuple[int, int]:
@@ -91,12 +91,12 @@ class Vnh5019:
     cs_v_per_a: float = VNH5019_CS_V_PER_A
     ideal_bridge: bool = False
 
-    def current_a(self, duty: float, ina: bool, inb: bool, emf_v: float, resistance_ohm: float,
-                  en: bool = True) -> float:
+    def current_a(self, duty: float, ina: bool, inb: bool, emf_v: float, resistance_ohm: float, en: bool = True) -> float:
         """Averaged winding current for the pins, the duty and the motor's back-EMF."""
         mode, direction = bridge_mode(ina, inb, en)
-        return winding_current(mode, direction, check_duty(duty), self.supply_v, emf_v, resistance_ohm,
-                               self.ideal_bridge, self.current_limit_a)
+        return winding_current(
+            mode, direction, check_duty(duty), self.supply_v, emf_v, resistance_ohm, self.ideal_bridge, self.current_limit_a
+        )
 
     def cs_v(self, ina: bool, inb: bool, current_a: float, en: bool = True) -> float:
         """CS pin voltage for a winding current."""

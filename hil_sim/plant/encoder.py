@@ -99,6 +99,8 @@ def encoder_edges(angle0_rad: float, angle1_rad: float, counts_per_rev: int = 64
 
     Each edge's t_frac is where in the step it happens, so a caller can schedule it at an exact time.
     """
-    return list(EdgeBuffer(max(4, abs(angle_counts(angle1_rad, counts_per_rev)
-                                      - angle_counts(angle0_rad, counts_per_rev))))
-                .edges(np.array([angle0_rad, angle1_rad], dtype=np.float64), counts_per_rev))
+    return list(
+        EdgeBuffer(max(4, abs(angle_counts(angle1_rad, counts_per_rev) - angle_counts(angle0_rad, counts_per_rev)))).edges(
+            np.array([angle0_rad, angle1_rad], dtype=np.float64), counts_per_rev
+        )
+    )

@@ -67,10 +67,10 @@ class GearmotorDatasheet:
 
 POLOLU_4753 = GearmotorDatasheet()
 
-DEFAULT_GEARBOX_EFFICIENCY = 0.68   # -, chosen so that Kt = Ke (see the module docstring)
+DEFAULT_GEARBOX_EFFICIENCY = 0.68  # -, chosen so that Kt = Ke (see the module docstring)
 DEFAULT_ROTOR_INERTIA_KGM2 = 2.0e-6  # kg m^2, geometric estimate (see the module docstring)
-COULOMB_SHARE = 2.0 / 3.0            # share of the no-load friction taken as Coulomb
-DEFAULT_STICTION_RAD_S = 1.0         # rad/s at the motor shaft, 0.1 % of the no-load speed
+COULOMB_SHARE = 2.0 / 3.0  # share of the no-load friction taken as Coulomb
+DEFAULT_STICTION_RAD_S = 1.0  # rad/s at the motor shaft, 0.1 % of the no-load speed
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,9 +87,15 @@ class GearmotorConstants:
     no_load_friction_nm: float
     counts_per_motor_rev: int
 
-    def steady_output_torque_nm(self, voltage_v: float, output_rad_s: float, coulomb_nm: float,
-                                viscous_nms: float, friction_asymmetry: float = 0.0,
-                                stiction_rad_s: float = DEFAULT_STICTION_RAD_S) -> float:
+    def steady_output_torque_nm(
+        self,
+        voltage_v: float,
+        output_rad_s: float,
+        coulomb_nm: float,
+        viscous_nms: float,
+        friction_asymmetry: float = 0.0,
+        stiction_rad_s: float = DEFAULT_STICTION_RAD_S,
+    ) -> float:
         """Torque at the gearbox output (N m) at a constant output speed with the winding at voltage_v.
 
         N_g (e Kt i - T_f(w)) with i = (V - Ke w) / R, w = N_g * output_rad_s: the steady torque-speed
@@ -102,23 +108,32 @@ class GearmotorConstants:
         return self.gear_ratio * (mesh_factor(w, em, self.gearbox_efficiency, stiction_rad_s) * em - loss)
 
 
-def motor_constants(sheet: GearmotorDatasheet = POLOLU_4753,
-                    gearbox_efficiency: float = DEFAULT_GEARBOX_EFFICIENCY,
-                    rotor_inertia_kgm2: float = DEFAULT_ROTOR_INERTIA_KGM2) -> GearmotorConstants:
+def motor_constants(
+    sheet: GearmotorDatasheet = POLOLU_4753,
+    gearbox_efficiency: float = DEFAULT_GEARBOX_EFFICIENCY,
+    rotor_inertia_kgm2: float = DEFAULT_ROTOR_INERTIA_KGM2,
+) -> GearmotorConstants:
     """R, Ke, Kt and the no-load friction from the datasheet, as in the module docstring."""
     resistance = sheet.rated_v / sheet.stall_a
     w0 = sheet.no_load_rpm * sheet.gear_ratio * RPM_TO_RAD_S
     ke = (sheet.rated_v - sheet.no_load_a * resistance) / w0
     kt = sheet.stall_torque_nm / (gearbox_efficiency * sheet.gear_ratio * sheet.stall_a)
     friction = gearbox_efficiency * kt * sheet.no_load_a
-    return GearmotorConstants(resistance_ohm=resistance, ke_v_s_rad=ke, kt_nm_a=kt, gear_ratio=sheet.gear_ratio,
-                              gearbox_efficiency=gearbox_efficiency, rotor_inertia_kgm2=rotor_inertia_kgm2,
-                              no_load_motor_rad_s=w0, no_load_friction_nm=friction,
-                              counts_per_motor_rev=sheet.counts_per_motor_rev)
+    return GearmotorConstants(
+        resistance_ohm=resistance,
+        ke_v_s_rad=ke,
+        kt_nm_a=kt,
+        gear_ratio=sheet.gear_ratio,
+        gearbox_efficiency=gearbox_efficiency,
+        rotor_inertia_kgm2=rotor_inertia_kgm2,
+        no_load_motor_rad_s=w0,
+        no_load_friction_nm=friction,
+        counts_per_motor_rev=sheet.counts_per_motor_rev,
+    )
 
 
 _DEFAULT = motor_constants()
-DEFAULT_COULOMB_NM = COULOMB_SHARE * _DEFAULT.no_load_friction_nm                                  # 9.99e-4 N m
+DEFAULT_COULOMB_NM = COULOMB_SHARE * _DEFAULT.no_load_friction_nm  # 9.99e-4 N m
 DEFAULT_VISCOUS_NMS = (1.0 - COULOMB_SHARE) * _DEFAULT.no_load_friction_nm / _DEFAULT.no_load_motor_rad_s  # 4.77e-7
 
 

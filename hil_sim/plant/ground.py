@@ -45,8 +45,14 @@ class GroundPerturbations:
         Each pulse's length.
     """
 
-    def __init__(self, seed: int = 0, heading_rate_sigma_rad_s: float = 0.0, bump_rate_hz: float = 0.0,
-                 bump_accel_m_s2: float = 0.0, bump_duration_s: float = DEFAULT_BUMP_DURATION_S):
+    def __init__(
+        self,
+        seed: int = 0,
+        heading_rate_sigma_rad_s: float = 0.0,
+        bump_rate_hz: float = 0.0,
+        bump_accel_m_s2: float = 0.0,
+        bump_duration_s: float = DEFAULT_BUMP_DURATION_S,
+    ):
         self.seed = int(seed)
         self.heading_rate_sigma_rad_s = _nonnegative("heading_rate_sigma_rad_s", heading_rate_sigma_rad_s)
         self.bump_rate_hz = _nonnegative("bump_rate_hz", bump_rate_hz)
@@ -57,7 +63,7 @@ class GroundPerturbations:
         heading_seq, bump_seq = np.random.SeedSequence(self.seed).spawn(2)
         self._heading_rng = np.random.default_rng(heading_seq)
         self._bump_rng = np.random.default_rng(bump_seq)
-        self._bump_t_s: list[float] = []     # pulse starts, increasing, generated up to _bumps_until_s
+        self._bump_t_s: list[float] = []  # pulse starts, increasing, generated up to _bumps_until_s
         self._bump_sign: list[float] = []
         self._bumps_until_s = 0.0
 
@@ -105,7 +111,7 @@ class GroundPerturbations:
         if not self.bumps_enabled:
             return np.empty(0)
         self._extend(float(until_s))
-        return np.array(self._bump_t_s[:bisect.bisect_right(self._bump_t_s, until_s)])
+        return np.array(self._bump_t_s[: bisect.bisect_right(self._bump_t_s, until_s)])
 
     def _extend(self, t_s: float) -> None:
         """Draw pulse starts (exponential gaps from t = 0) until one lies beyond t_s."""

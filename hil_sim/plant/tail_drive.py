@@ -66,6 +66,7 @@ from hil_sim.settings import SettingsTable, choice, flag, number
 LOADS = ("bench", "landfish")
 LANDFISH_STOP_LIMIT_DEG = 90.0  # the model's D = l1 cos phi + l2 must stay well away from 0
 
+
 @dataclasses.dataclass(frozen=True)
 class TailDriveParams:
     """Everything the tail drive plant can vary, with the reference rig's defaults (SI units, deg).
@@ -85,16 +86,16 @@ class TailDriveParams:
     stop_stiffness_nm_rad: float = number(2.0e5, "N m/rad", gt=0, doc="hard-stop contact stiffness")
     stop_damping_ratio: float = number(0.5, "-", ge=0, doc="hard-stop contact damping ratio")
     coulomb_nm: float = number(gearmotor.DEFAULT_COULOMB_NM, "N m", ge=0, doc="Coulomb friction at the motor shaft")
-    friction_asymmetry: float = number(0.0, "-", gt=-1, lt=1, doc="Coulomb friction forward is (1 + this) times, "
-                                                                  "backward (1 - this) times coulomb_nm")
+    friction_asymmetry: float = number(
+        0.0, "-", gt=-1, lt=1, doc="Coulomb friction forward is (1 + this) times, backward (1 - this) times coulomb_nm"
+    )
     viscous_nms: float = number(gearmotor.DEFAULT_VISCOUS_NMS, "N m s", ge=0, doc="viscous friction at the motor shaft")
-    stiction_rad_s: float = number(gearmotor.DEFAULT_STICTION_RAD_S, "rad/s", gt=0,
-                                   doc="motor speed over which the friction is smoothed")
+    stiction_rad_s: float = number(
+        gearmotor.DEFAULT_STICTION_RAD_S, "rad/s", gt=0, doc="motor speed over which the friction is smoothed"
+    )
     joint_damping_nms: float = number(1.0e-3, "N m s", ge=0, doc="viscous damping at the tail joint")
-    gearbox_efficiency: float = number(gearmotor.DEFAULT_GEARBOX_EFFICIENCY, "-", gt=0, le=1,
-                                       doc="gearbox mesh efficiency")
-    rotor_inertia_kgm2: float = number(gearmotor.DEFAULT_ROTOR_INERTIA_KGM2, "kg m^2", ge=0,
-                                       doc="motor rotor inertia")
+    gearbox_efficiency: float = number(gearmotor.DEFAULT_GEARBOX_EFFICIENCY, "-", gt=0, le=1, doc="gearbox mesh efficiency")
+    rotor_inertia_kgm2: float = number(gearmotor.DEFAULT_ROTOR_INERTIA_KGM2, "kg m^2", ge=0, doc="motor rotor inertia")
     current_limit_a: float = number(VNH5019_MAX_CURRENT_A, "A", gt=0, doc="the driver's current limit")
     cs_v_per_a: float = number(VNH5019_CS_V_PER_A, "V/A", gt=0, doc="the driver's current-sense gain")
     ideal_bridge: bool = flag(False, doc="an ideal H-bridge (no driver losses)")
@@ -105,16 +106,18 @@ class TailDriveParams:
     def __post_init__(self):
         TAIL_DRIVE_SETTINGS.check_fields(self)
         if not self.stop_neg_deg < self.stop_pos_deg:
-            raise ParameterError(f"stop_neg_deg ({self.stop_neg_deg}) must be below stop_pos_deg "
-                                 f"({self.stop_pos_deg}): the stop span must be positive")
+            raise ParameterError(
+                f"stop_neg_deg ({self.stop_neg_deg}) must be below stop_pos_deg "
+                f"({self.stop_pos_deg}): the stop span must be positive"
+            )
         limit = LANDFISH_STOP_LIMIT_DEG if self.load == "landfish" else 180.0
         for name in ("stop_pos_deg", "stop_neg_deg"):
             if abs(getattr(self, name)) > limit:
-                raise ParameterError(f"{name} must be within +-{limit:g} deg for the {self.load} load, "
-                                     f"not {getattr(self, name)}")
+                raise ParameterError(f"{name} must be within +-{limit:g} deg for the {self.load} load, not {getattr(self, name)}")
         if not self.stop_neg_deg <= self.start_phi_deg <= self.stop_pos_deg:
-            raise ParameterError(f"start_phi_deg ({self.start_phi_deg}) must lie between the stops "
-                                 f"[{self.stop_neg_deg}, {self.stop_pos_deg}]")
+            raise ParameterError(
+                f"start_phi_deg ({self.start_phi_deg}) must lie between the stops [{self.stop_neg_deg}, {self.stop_pos_deg}]"
+            )
 
     def with_overrides(self, values: Mapping[str, object]) -> TailDriveParams:
         """A copy with some values changed; unknown names and bad values raise ParameterError."""
@@ -158,9 +161,29 @@ class TailDriveOutput:
 
 
 # Indices into the plant's constant vector c.
-(C_RATIO, C_KT, C_KE, C_R, C_ETA, C_JROTOR, C_JTAIL, C_COULOMB_POS, C_COULOMB_NEG, C_VISCOUS, C_STICTION,
- C_JOINT_DAMPING, C_STOP_POS, C_STOP_NEG, C_STOP_K, C_STOP_C, C_SUPPLY, C_ILIMIT, C_IDEAL, C_LANDFISH,
- C_SEIZED) = range(21)
+(
+    C_RATIO,
+    C_KT,
+    C_KE,
+    C_R,
+    C_ETA,
+    C_JROTOR,
+    C_JTAIL,
+    C_COULOMB_POS,
+    C_COULOMB_NEG,
+    C_VISCOUS,
+    C_STICTION,
+    C_JOINT_DAMPING,
+    C_STOP_POS,
+    C_STOP_NEG,
+    C_STOP_K,
+    C_STOP_C,
+    C_SUPPLY,
+    C_ILIMIT,
+    C_IDEAL,
+    C_LANDFISH,
+    C_SEIZED,
+) = range(21)
 
 
 @njit
@@ -186,8 +209,9 @@ def drive_rhs(state, mode, direction, duty, c, p):
     w = 0.0 if seized else n * phid
     i = winding_current(mode, direction, duty, c[C_SUPPLY], c[C_KE] * w, c[C_R], c[C_IDEAL] != 0.0, c[C_ILIMIT])
     em = c[C_KT] * i
-    t_m = mesh_factor(w, em, c[C_ETA], c[C_STICTION]) * em \
-        - friction_nm(w, c[C_COULOMB_POS], c[C_COULOMB_NEG], c[C_VISCOUS], c[C_STICTION])
+    t_m = mesh_factor(w, em, c[C_ETA], c[C_STICTION]) * em - friction_nm(
+        w, c[C_COULOMB_POS], c[C_COULOMB_NEG], c[C_VISCOUS], c[C_STICTION]
+    )
     t_stop = stop_torque(phi, phid, c)
     t_ext = t_stop - c[C_JOINT_DAMPING] * phid
     j_r = n * n * c[C_JROTOR]
@@ -209,8 +233,7 @@ def drive_rhs(state, mode, direction, duty, c, p):
         udot = (f1 * m22r - m12 * (f2 + tau)) / det
         phidd = (m11 * (f2 + tau) - m21 * f1) / det
         joint = n * t_m - j_r * phidd
-    return (u * math.cos(th), u * math.sin(th), heading_rate(u, phi, phid, p), udot, phid, phidd,
-            i, joint, t_stop)
+    return (u * math.cos(th), u * math.sin(th), heading_rate(u, phi, phid, p), udot, phid, phidd, i, joint, t_stop)
 
 
 @njit
@@ -261,8 +284,8 @@ class TailDrivePlant:
         self.counts_per_motor_rev = self.motor.counts_per_motor_rev
         self.total_ratio = self.motor.gear_ratio * self.rig.gear_ratio
         self.counts_per_tail_rev = self.counts_per_motor_rev * self.total_ratio
-        self.tail_inertia_kgm2 = self.rig.I2 + self.rig.m2 * self.rig.l2 ** 2
-        self.reflected_inertia_kgm2 = self.total_ratio ** 2 * params.rotor_inertia_kgm2
+        self.tail_inertia_kgm2 = self.rig.I2 + self.rig.m2 * self.rig.l2**2
+        self.reflected_inertia_kgm2 = self.total_ratio**2 * params.rotor_inertia_kgm2
         self._p = self.rig.model_vector()
         self._state = np.zeros(6)
         self._state[4] = math.radians(params.start_phi_deg)
@@ -303,10 +326,13 @@ class TailDrivePlant:
     def _max_substep(self) -> float:
         """The longest RK4 substep (s) that keeps the contact, its damping and the stiction band resolved."""
         c, j = self._c, self._contact_inertia(self._c)
-        n2 = self.total_ratio ** 2
+        n2 = self.total_ratio**2
         w_contact = math.sqrt(c[C_STOP_K] / j)
-        damping = max(c[C_STOP_C], n2 * (max(c[C_COULOMB_POS], c[C_COULOMB_NEG]) / c[C_STICTION] + c[C_VISCOUS]
-                                         + c[C_KT] * c[C_KE] / (c[C_ETA] * c[C_R])))
+        damping = max(
+            c[C_STOP_C],
+            n2
+            * (max(c[C_COULOMB_POS], c[C_COULOMB_NEG]) / c[C_STICTION] + c[C_VISCOUS] + c[C_KT] * c[C_KE] / (c[C_ETA] * c[C_R])),
+        )
         return min(self.params.max_substep_s, 0.5 / w_contact, j / damping)
 
     @property
@@ -334,9 +360,9 @@ class TailDrivePlant:
     def kinetic_energy_j(self) -> float:
         """Kinetic energy of the tail (and bodies, on the landfish) plus the motor's rotor."""
         x, y, th, u, phi, phid = self._state
-        rotor = 0.5 * self.reflected_inertia_kgm2 * phid ** 2
+        rotor = 0.5 * self.reflected_inertia_kgm2 * phid**2
         if self.params.load == "bench":
-            return 0.5 * self.tail_inertia_kgm2 * phid ** 2 + rotor
+            return 0.5 * self.tail_inertia_kgm2 * phid**2 + rotor
         return kinetic_energy(th, u, phi, phid, self._p) + rotor
 
     def pose(self) -> tuple[float, float, float, float, float, float]:
@@ -359,8 +385,7 @@ class TailDrivePlant:
         trace = self._traces.get(n_sub)
         if trace is None:
             trace = self._traces.setdefault(n_sub, np.empty(n_sub + 1))
-        current, joint, stop = advance(self._state, n_sub, dt_s / n_sub, mode, direction, duty, self._c, self._p,
-                                       trace)
+        current, joint, stop = advance(self._state, n_sub, dt_s / n_sub, mode, direction, duty, self._c, self._p, trace)
         self._t_s += dt_s
         s = self._state
         counts = angle_counts(self.total_ratio * s[4], self.counts_per_motor_rev)
@@ -371,7 +396,17 @@ class TailDrivePlant:
             edges = self._edges.edges(trace, self.counts_per_motor_rev)
         body = BodyState(float(s[0]), float(s[1]), float(s[2]), float(s[3])) if self.params.load == "landfish" else None
         return TailDriveOutput(
-            t_s=self._t_s, phi_rad=float(s[4]), phid_rad_s=float(s[5]), motor_angle_rad=float(trace[n_sub]),
-            motor_counts=counts, encoder_a=a, encoder_b=b, edges=edges, current_a=current,
+            t_s=self._t_s,
+            phi_rad=float(s[4]),
+            phid_rad_s=float(s[5]),
+            motor_angle_rad=float(trace[n_sub]),
+            motor_counts=counts,
+            encoder_a=a,
+            encoder_b=b,
+            edges=edges,
+            current_a=current,
             cs_v=sense_voltage(mode, direction, current, self.driver.cs_v_per_a),
-            joint_torque_nm=joint, stop_torque_nm=stop, body=body)
+            joint_torque_nm=joint,
+            stop_torque_nm=stop,
+            body=body,
+        )

@@ -134,8 +134,10 @@ def _levels(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # The edge that leaves count k (by k & 3) going forward (+1) or backward (-1): the channel that changes and its new
 # level. Forward: (0,0) -> A rises -> (1,0) -> B rises -> (1,1) -> A falls -> (0,1) -> B falls; backward the reverse.
-_EDGE_CHANNEL = {1: np.array([CHANNEL_A, CHANNEL_B, CHANNEL_A, CHANNEL_B]),
-                 -1: np.array([CHANNEL_B, CHANNEL_A, CHANNEL_B, CHANNEL_A])}
+_EDGE_CHANNEL = {
+    1: np.array([CHANNEL_A, CHANNEL_B, CHANNEL_A, CHANNEL_B]),
+    -1: np.array([CHANNEL_B, CHANNEL_A, CHANNEL_B, CHANNEL_A]),
+}
 _EDGE_LEVEL = {1: np.array([1, 1, 0, 0]), -1: np.array([1, 0, 0, 1])}
 _EDGE_LEVELS = np.array([_EDGE_LEVEL[1], _EDGE_LEVEL[-1]], dtype=np.uint8)  # [forward, backward][k & 3]
 
@@ -186,7 +188,7 @@ class WheelEncoder:
         ta, tb = c0 / f_cpu_hz, c1 / f_cpu_hz
         first = max(0, bisect.bisect_right(self._starts, ta) - 1)
         last = max(0, bisect.bisect_right(self._starts, tb) - 1)
-        bounds = [ta, *self._starts[first + 1:last + 1], tb]
+        bounds = [ta, *self._starts[first + 1 : last + 1], tb]
         ks = [self._count(t) for t in bounds]
         cycles, channels, levels = [], [], []
         for j, seg in enumerate(range(first, last + 1)):
@@ -263,9 +265,6 @@ class WheelSet:
         return cycles[order], ports[order], pins[order], levels[order]
 
 
-
-
-
 @njit
 def _rolled_edges(times, pos, edge_pin, edge_level, c0, c1, f_cpu_hz, out_cycles, out_pins, out_levels, out_wheel):
     """The quadrature edges of wheels whose positions (counts, float) are linear between times (s): one row of pos
@@ -306,7 +305,11 @@ def _rolled_edges(times, pos, edge_pin, edge_level, c0, c1, f_cpu_hz, out_cycles
             j = i - 1
             while j >= 0 and out_cycles[j] > c:
                 out_cycles[j + 1], out_pins[j + 1], out_levels[j + 1], out_wheel[j + 1] = (
-                    out_cycles[j], out_pins[j], out_levels[j], out_wheel[j])
+                    out_cycles[j],
+                    out_pins[j],
+                    out_levels[j],
+                    out_wheel[j],
+                )
                 j -= 1
             out_cycles[j + 1], out_pins[j + 1], out_levels[j + 1], out_wheel[j + 1] = c, p, lv, wh
     return n
@@ -331,8 +334,10 @@ class RolledWheels:
         self._p = [(0.0,) * len(self.pins)]  # distances in counts (floats), at each knot
         self._arrays: tuple[np.ndarray, np.ndarray] | None = None
         # The pin of the edge that leaves count k (by k & 3) going forward / backward, for each wheel.
-        self._edge_pin = np.array([[[pa if _EDGE_CHANNEL[s][q] == CHANNEL_A else pb for q in range(4)] for s in (1, -1)]
-                                   for _, pa, pb in self.pins], dtype=np.uint8)
+        self._edge_pin = np.array(
+            [[[pa if _EDGE_CHANNEL[s][q] == CHANNEL_A else pb for q in range(4)] for s in (1, -1)] for _, pa, pb in self.pins],
+            dtype=np.uint8,
+        )
         self._port = np.array([ord(port) for port, _, _ in self.pins], dtype=np.uint8)
         self._grow(1024)
 
@@ -394,13 +399,28 @@ class RolledWheels:
         times = np.array([ta, *ts[lo:hi], tb])
         pos = np.array([self._at(lo, ta), *self._p[lo:hi], self._at(hi, tb)])
         while True:
-            n = _rolled_edges(times, pos, self._edge_pin, _EDGE_LEVELS, c0, c1, float(f_cpu_hz), self._cycles,
-                              self._pins_out, self._levels_out, self._wheel_out)
+            n = _rolled_edges(
+                times,
+                pos,
+                self._edge_pin,
+                _EDGE_LEVELS,
+                c0,
+                c1,
+                float(f_cpu_hz),
+                self._cycles,
+                self._pins_out,
+                self._levels_out,
+                self._wheel_out,
+            )
             if n >= 0:
                 break
             self._grow(2 * self._cycles.size)
-        return (self._cycles[:n].copy(), self._port[self._wheel_out[:n]], self._pins_out[:n].astype(np.int64),
-                self._levels_out[:n].astype(np.int64))
+        return (
+            self._cycles[:n].copy(),
+            self._port[self._wheel_out[:n]],
+            self._pins_out[:n].astype(np.int64),
+            self._levels_out[:n].astype(np.int64),
+        )
 
     def _grow(self, size: int) -> None:
         self._cycles = np.empty(size, np.int64)

@@ -15,8 +15,13 @@ from hil_sim.rig.logger_rig import LoggerRig, LoggerRigOptions
 RIG_BOARDS = ("drive", "logger", "landfish")
 
 
-def build_rig(board: str, settings: Mapping[str, object] | None = None, params: Params | None = None,
-              drive_elf: Path | None = None, logger_elf: Path | None = None):
+def build_rig(
+    board: str,
+    settings: Mapping[str, object] | None = None,
+    params: Params | None = None,
+    drive_elf: Path | None = None,
+    logger_elf: Path | None = None,
+):
     """The emulated rig a board name stands for, from its --rig-set values (already parsed) and, for the landfish, the
     robot's parameters; the ELFs default to this checkout's builds. A bad name or value raises ParameterError before
     any chip is made."""
@@ -26,8 +31,7 @@ def build_rig(board: str, settings: Mapping[str, object] | None = None, params: 
     if board == "logger":
         return LoggerRig(LoggerRigOptions().with_overrides(values), elf=logger_elf)
     if board == "landfish":
-        return LandfishRig(LandfishRigSettings.from_overrides(values), params, drive_elf=drive_elf,
-                           logger_elf=logger_elf)
+        return LandfishRig(LandfishRigSettings.from_overrides(values), params, drive_elf=drive_elf, logger_elf=logger_elf)
     raise ParameterError(f"unknown board '{board}' (one of {', '.join(RIG_BOARDS)})")
 
 

@@ -66,8 +66,14 @@ class DriveRig(BackgroundRig):
 
     thread_name = "drive-rig"
 
-    def __init__(self, plant_params: TailDriveParams | None = None, elf: Path | None = None,
-                 slice_s: float = DEFAULT_SLICE_S, eeprom: bytes | None = None, rig_params: Params | None = None):
+    def __init__(
+        self,
+        plant_params: TailDriveParams | None = None,
+        elf: Path | None = None,
+        slice_s: float = DEFAULT_SLICE_S,
+        eeprom: bytes | None = None,
+        rig_params: Params | None = None,
+    ):
         self.plant = TailDrivePlant(plant_params or TailDriveParams(), rig_params)
         self.chip = Chip("atmega328p", F_CPU_HZ, elf or find_drive_firmware())
         if eeprom is not None:
@@ -132,10 +138,15 @@ class DriveRig(BackgroundRig):
             t = self.chip.time_s
         if out is None:
             return {"t_s": t}
-        truth = {"t_s": t, "phi_deg": math.degrees(out.phi_rad), "stops_center_deg": self.true_center_deg,
-                 "phi_from_center_deg": math.degrees(out.phi_rad) - self.true_center_deg,
-                 "phid_deg_s": math.degrees(out.phid_rad_s),
-                 "motor_counts": out.motor_counts, "current_a": out.current_a}
+        truth = {
+            "t_s": t,
+            "phi_deg": math.degrees(out.phi_rad),
+            "stops_center_deg": self.true_center_deg,
+            "phi_from_center_deg": math.degrees(out.phi_rad) - self.true_center_deg,
+            "phid_deg_s": math.degrees(out.phid_rad_s),
+            "motor_counts": out.motor_counts,
+            "current_a": out.current_a,
+        }
         if out.body is not None:
             truth.update(x_m=out.body.x_m, y_m=out.body.y_m, theta_rad=out.body.theta_rad, u_m_s=out.body.u_m_s)
         return truth

@@ -41,8 +41,8 @@ from hil_sim.rig.drive_rig import F_CPU_HZ, DriveRig
 from hil_sim.rig.logger_rig import LOGGER_RIG_SETTINGS, LoggerRig, LoggerRigOptions
 from hil_sim.settings import Setting, SettingsTable, flag, number, whole
 
-STEP_S = 1e-3           # the logger's slice
-DRIVE_SLICES = 2        # drive slices per step (500 us each: half the drive's control period)
+STEP_S = 1e-3  # the logger's slice
+DRIVE_SLICES = 2  # drive slices per step (500 us each: half the drive's control period)
 DRIVE_RUN_PIN = DRIVE_PINS["RUN"]  # PD4, queued on the logger's RUN pin (PK6)
 SEED_NAMES = ("perturb_seed", "imu_seed", "serial_seed")  # every random source of a virtual landfish
 TRUTH_COLUMNS = ("t_s", "x_m", "y_m", "theta_rad", "u_m_s", "phi_rad", "phid_rad_s", "x2_m", "y2_m")
@@ -60,8 +60,7 @@ class LandfishRigOptions:
 
     perturb: bool = flag(False, doc="ground perturbations on: the heading's random walk and the bumps")
     perturb_seed: int = whole(1, "", ge=0, doc="seed of the ground perturbations")
-    heading_sigma_rad_s: float = number(0.01, "rad/s^0.5", ge=0, doc="the heading's random walk, per square root "
-                                                                     "of a second")
+    heading_sigma_rad_s: float = number(0.01, "rad/s^0.5", ge=0, doc="the heading's random walk, per square root of a second")
     bump_rate_hz: float = number(0.5, "Hz", ge=0, doc="mean rate of the bumps")
     bump_accel_m_s2: float = number(1.5, "m/s^2", ge=0, doc="peak vertical acceleration of a bump")
     imu_errors: bool = flag(True, doc="the IMUs have their per-unit bias, misalignment and noise (off: ideal)")
@@ -74,21 +73,32 @@ class LandfishRigOptions:
         """The ground perturbations, or None when off."""
         if not self.perturb:
             return None
-        return GroundPerturbations(self.perturb_seed, heading_rate_sigma_rad_s=self.heading_sigma_rad_s,
-                                   bump_rate_hz=self.bump_rate_hz, bump_accel_m_s2=self.bump_accel_m_s2)
+        return GroundPerturbations(
+            self.perturb_seed,
+            heading_rate_sigma_rad_s=self.heading_sigma_rad_s,
+            bump_rate_hz=self.bump_rate_hz,
+            bump_accel_m_s2=self.bump_accel_m_s2,
+        )
 
 
 LANDFISH_RIG_SETTINGS = SettingsTable.of("virtual landfish setting", LandfishRigOptions)
-SEED_SETTING = Setting("whole", low=0, name="seed", doc="seeds every random source at once, each its own stream "
-                                                       "(a source's own seed, given too, wins)")
+SEED_SETTING = Setting(
+    "whole",
+    low=0,
+    name="seed",
+    doc="seeds every random source at once, each its own stream (a source's own seed, given too, wins)",
+)
 # The plant and logger names the landfish rig sets itself, which --rig-set cannot reach.
 RIG_SET_HIDDEN = {"plant": ("load",), "logger": ("slice_ms", "run_at_s", "run_off_s")}
 
 
 def rig_set_groups() -> tuple[tuple[str, SettingsTable, tuple[str, ...]], ...]:
     """(group, its table, its names --rig-set cannot reach) for the three groups of a virtual landfish."""
-    return (("plant", TAIL_DRIVE_SETTINGS, RIG_SET_HIDDEN["plant"]),
-            ("logger", LOGGER_RIG_SETTINGS, RIG_SET_HIDDEN["logger"]), ("landfish", LANDFISH_RIG_SETTINGS, ()))
+    return (
+        ("plant", TAIL_DRIVE_SETTINGS, RIG_SET_HIDDEN["plant"]),
+        ("logger", LOGGER_RIG_SETTINGS, RIG_SET_HIDDEN["logger"]),
+        ("landfish", LANDFISH_RIG_SETTINGS, ()),
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,13 +131,19 @@ class LandfishRigSettings:
             else:
                 known = {n for _, table, hidden in groups for n in table if n not in hidden} | {SEED_SETTING.name}
                 raise ParameterError(f"unknown {LANDFISH_RIG_SETTINGS.what} '{name}' (known: {', '.join(sorted(known))})")
-        return cls(TailDriveParams(load="landfish").with_overrides(chosen["plant"]),
-                   LoggerRigOptions().with_overrides(chosen["logger"]), LandfishRigOptions(**chosen["landfish"]))
+        return cls(
+            TailDriveParams(load="landfish").with_overrides(chosen["plant"]),
+            LoggerRigOptions().with_overrides(chosen["logger"]),
+            LandfishRigOptions(**chosen["landfish"]),
+        )
 
     def seeds(self) -> dict[str, int]:
         """Every random source's seed: with the settings, all a virtual run takes that is not its command line."""
-        return {"perturb_seed": self.landfish.perturb_seed, "imu_seed": self.landfish.imu_seed,
-                "serial_seed": self.logger.serial_seed}
+        return {
+            "perturb_seed": self.landfish.perturb_seed,
+            "imu_seed": self.landfish.imu_seed,
+            "serial_seed": self.logger.serial_seed,
+        }
 
 
 class LandfishRig(BackgroundRig):
@@ -144,16 +160,21 @@ class LandfishRig(BackgroundRig):
 
     thread_name = "landfish-rig"
 
-    def __init__(self, settings: LandfishRigSettings | None = None, params: Params | None = None,
-                 drive_elf: Path | None = None, logger_elf: Path | None = None, image: str | Path | None = None):
+    def __init__(
+        self,
+        settings: LandfishRigSettings | None = None,
+        params: Params | None = None,
+        drive_elf: Path | None = None,
+        logger_elf: Path | None = None,
+        image: str | Path | None = None,
+    ):
         self.settings = settings or LandfishRigSettings.from_overrides({})
         self.params = params or load_params()
         opts = self.settings.landfish
         self.ground = opts.ground()
         self.imus = BodyImus(self.params)
         self.wheels = RolledWheels(counts_per_metre(self.params))  # front left, front right, rear
-        self.drive = DriveRig(self.settings.plant, elf=drive_elf, slice_s=STEP_S / DRIVE_SLICES,
-                              rig_params=self.params)
+        self.drive = DriveRig(self.settings.plant, elf=drive_elf, slice_s=STEP_S / DRIVE_SLICES, rig_params=self.params)
         try:
             self.drive.chip.trace_pin(*DRIVE_RUN_PIN)
             self._rows: list[tuple] = []
@@ -161,8 +182,14 @@ class LandfishRig(BackgroundRig):
             self._record(*self._pose, self._contact_points(self._pose)[0][2])
             self._inputs = self._measured(self._pose)
             errors = imu_unit_errors(opts.imu_seed) if opts.imu_errors else None
-            self.logger = LoggerRig(self.settings.logger, wheels=self.wheels, sensor_inputs=self._sensor_inputs,
-                                    image=image, elf=logger_elf, imu_errors=errors)
+            self.logger = LoggerRig(
+                self.settings.logger,
+                wheels=self.wheels,
+                sensor_inputs=self._sensor_inputs,
+                image=image,
+                elf=logger_elf,
+                imu_errors=errors,
+            )
         except BaseException:
             self.drive.close()
             raise
@@ -207,9 +234,14 @@ class LandfishRig(BackgroundRig):
         ch, sh = math.cos(0.5 * (h0 + h1)), math.sin(0.5 * (h0 + h1))
         ct, st = math.cos(0.5 * (t0 + t1)), math.sin(0.5 * (t0 + t1))
         fl, fr, rear = self.wheels.last_distances_m()
-        self.wheels.append(after[0], (fl + (p1[0][0] - p0[0][0]) * ch + (p1[0][1] - p0[0][1]) * sh,
-                                      fr + (p1[1][0] - p0[1][0]) * ch + (p1[1][1] - p0[1][1]) * sh,
-                                      rear + (p1[2][0] - p0[2][0]) * ct + (p1[2][1] - p0[2][1]) * st))
+        self.wheels.append(
+            after[0],
+            (
+                fl + (p1[0][0] - p0[0][0]) * ch + (p1[0][1] - p0[0][1]) * sh,
+                fr + (p1[1][0] - p0[1][0]) * ch + (p1[1][1] - p0[1][1]) * sh,
+                rear + (p1[2][0] - p0[2][0]) * ct + (p1[2][1] - p0[2][1]) * st,
+            ),
+        )
         return p1[2]
 
     def _sensor_inputs(self, t_s: float) -> SensorInputs:
@@ -280,8 +312,18 @@ class LandfishRig(BackgroundRig):
             drive = self.drive.truth()
             logger = self.logger.truth()
             t, x, y, theta, u, phi, phid = self._pose
-        return {"t_s": t, "x_m": x, "y_m": y, "theta_rad": theta, "u_m_s": u, "phi_rad": phi, "phid_rad_s": phid,
-                "drive": drive, "logger": logger, "run_edges_s": [[s, lv] for s, lv in self.run_edges]}
+        return {
+            "t_s": t,
+            "x_m": x,
+            "y_m": y,
+            "theta_rad": theta,
+            "u_m_s": u,
+            "phi_rad": phi,
+            "phid_rad_s": phid,
+            "drive": drive,
+            "logger": logger,
+            "run_edges_s": [[s, lv] for s, lv in self.run_edges],
+        }
 
     def save_truth(self, path: str | Path) -> Path:
         """The trajectory, the RUN edges and the true wheel counts at every drive slice, as a compressed .npz."""
@@ -292,8 +334,7 @@ class LandfishRig(BackgroundRig):
         counts = self.wheel_counts_at(traj["t_s"])
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as handle:
-            np.savez_compressed(handle, **traj, run_edges=edges, wheel_counts=counts,
-                                track_width_m=self.params.track_width)
+            np.savez_compressed(handle, **traj, run_edges=edges, wheel_counts=counts, track_width_m=self.params.track_width)
         tmp.replace(path)
         return path
 

@@ -70,8 +70,7 @@ def find_logger_firmware() -> Path:
 # ---- the card image
 
 
-def make_card_image(path: str | Path, size_mb: int = 64, files: Mapping[str, bytes] | None = None,
-                    cluster_kib: int = 0) -> Path:
+def make_card_image(path: str | Path, size_mb: int = 64, files: Mapping[str, bytes] | None = None, cluster_kib: int = 0) -> Path:
     """A sparse FAT32 card image made with mkfs.fat (no partition table), with files copied in by mtools.
 
     cluster_kib: the cluster size (0: mkfs.fat's choice, 512 bytes on 64 MiB). A real SDHC card of 4 GiB or more has
@@ -84,8 +83,12 @@ def make_card_image(path: str | Path, size_mb: int = 64, files: Mapping[str, byt
     if path.exists():
         path.unlink()
     cluster = ["-s", str(int(cluster_kib) * 2)] if cluster_kib else []
-    made = subprocess.run(["mkfs.fat", "-F", "32", "-C", "-i", VOLUME_ID, "-n", "LANDFISH", *cluster, str(path),
-                           str(int(size_mb) * 1024)], capture_output=True, text=True, timeout=60)
+    made = subprocess.run(
+        ["mkfs.fat", "-F", "32", "-C", "-i", VOLUME_ID, "-n", "LANDFISH", *cluster, str(path), str(int(size_mb) * 1024)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     if made.returncode != 0:
         raise LandfishError(f"mkfs.fat could not make a {size_mb} MiB FAT32 image: {made.stderr.strip()}")
     for name, data in (files or {}).items():
@@ -180,8 +183,7 @@ class LoggerRigOptions:
     joint_freq_hz: float = number(1.5, "Hz", ge=0, doc="frequency of that wag")
     joint_offset_deg: float = number(0.0, "deg", doc="offset of that wag")
     slice_ms: float = number(1.0, "ms", gt=0, doc="emulated time the chip runs between the rig's updates")
-    wheel_counters: str = choice("ls7366r", WHEEL_COUNTERS, doc="ls7366r: the wheels on LS7366R counters; "
-                                                                "none: on port K")
+    wheel_counters: str = choice("ls7366r", WHEEL_COUNTERS, doc="ls7366r: the wheels on LS7366R counters; none: on port K")
     card_stall_ms: float = number(0.0, "ms", ge=0, doc="how long a stalled block write keeps the card busy")
     card_stall_every: int = whole(0, "blocks", ge=0, doc="stall every Nth block written (0: none)")
     card_stall_chance: float = number(0.0, "per block", ge=0, le=1, doc="probability a block write stalls")
@@ -192,11 +194,14 @@ class LoggerRigOptions:
         LOGGER_RIG_SETTINGS.check_fields(self)
         patterned = self.card_stall_every or self.card_stall_chance or self.card_stall_at_s
         if patterned and not self.card_stall_ms:
-            raise ParameterError("card_stall_every, card_stall_chance and card_stall_at_s need card_stall_ms > 0 "
-                                 "(how long a stall lasts)")
+            raise ParameterError(
+                "card_stall_every, card_stall_chance and card_stall_at_s need card_stall_ms > 0 (how long a stall lasts)"
+            )
         if self.card_stall_ms and not patterned:
-            raise ParameterError("card_stall_ms needs a pattern: card_stall_every (every Nth block), "
-                                 "card_stall_chance (a share of the blocks) or card_stall_at_s (rig times)")
+            raise ParameterError(
+                "card_stall_ms needs a pattern: card_stall_every (every Nth block), "
+                "card_stall_chance (a share of the blocks) or card_stall_at_s (rig times)"
+            )
 
     def with_overrides(self, values: Mapping[str, object]) -> LoggerRigOptions:
         """A copy with some values changed; unknown names and bad values raise ParameterError."""
@@ -239,9 +244,12 @@ class RigSensors:
     (a long soak: an hour of 1 ms slices would hold 3.6 million).
     """
 
-    COLUMNS = ("t_s", "joint_raw",
-               *(f"{body}_{kind}_{axis}" for body in ("head", "tail") for kind in ("accel", "gyro", "mag")
-                 for axis in "xyz"), "rtc_unix_s")
+    COLUMNS = (
+        "t_s",
+        "joint_raw",
+        *(f"{body}_{kind}_{axis}" for body in ("head", "tail") for kind in ("accel", "gyro", "mag") for axis in "xyz"),
+        "rtc_unix_s",
+    )
 
     def __init__(self, parts: dict, absent: set[str]):
         self.parts = parts
@@ -260,8 +268,19 @@ class RigSensors:
         rtc.update(t_s)
         if not self.keep_history:
             self.rows.clear()
-        self.rows.append((t_s, joint, *head.ag.accel_counts, *head.ag.gyro_counts, *head.mag.mag_counts,
-                          *tail.ag.accel_counts, *tail.ag.gyro_counts, *tail.mag.mag_counts, rtc.unix_s(t_s)))
+        self.rows.append(
+            (
+                t_s,
+                joint,
+                *head.ag.accel_counts,
+                *head.ag.gyro_counts,
+                *head.mag.mag_counts,
+                *tail.ag.accel_counts,
+                *tail.ag.gyro_counts,
+                *tail.mag.mag_counts,
+                rtc.unix_s(t_s),
+            )
+        )
 
     def power_on(self) -> None:
         """After a power cut: both IMUs lose their configuration (the RTC keeps time on its battery)."""
@@ -298,13 +317,18 @@ def attach_sensors(chip: Chip, options: LoggerRigOptions, imu_errors: Mapping[st
     )
 
     if options.rtc_unix_s:
-        rtc = Pcf8523(PCF8523_ADDR, start=dt.datetime(1970, 1, 1) + dt.timedelta(seconds=int(options.rtc_unix_s)),
-                      oscillator_stopped=False)
+        rtc = Pcf8523(
+            PCF8523_ADDR, start=dt.datetime(1970, 1, 1) + dt.timedelta(seconds=int(options.rtc_unix_s)), oscillator_stopped=False
+        )
     else:
         rtc = Pcf8523(PCF8523_ADDR)
     errors = {"head": {"seed": 1}, "tail": {"seed": 2}, **(imu_errors or {})}
-    parts = {"joint": As5600(AS5600_ADDR), "head": Lsm9ds1(AG_ADDR_HIGH, M_ADDR_HIGH, **errors["head"]),
-             "tail": Lsm9ds1(AG_ADDR_LOW, M_ADDR_LOW, **errors["tail"]), "rtc": rtc}
+    parts = {
+        "joint": As5600(AS5600_ADDR),
+        "head": Lsm9ds1(AG_ADDR_HIGH, M_ADDR_HIGH, **errors["head"]),
+        "tail": Lsm9ds1(AG_ADDR_LOW, M_ADDR_LOW, **errors["tail"]),
+        "rtc": rtc,
+    }
     absent = {"head", "tail"} if options.imu_absent == "both" else {options.imu_absent} - {""}
     if options.joint_absent:
         absent.add("joint")
@@ -369,7 +393,7 @@ class SerialRelay:
         out = chip.uart_read()
         if out:
             self._pending += self.faults.to_host(out)
-            del self._pending[:max(0, len(self._pending) - self.MAX_PENDING)]
+            del self._pending[: max(0, len(self._pending) - self.MAX_PENDING)]
         while self._pending:
             try:
                 n = os.write(self.master, self._pending)
@@ -418,9 +442,16 @@ class LoggerRig(BackgroundRig):
 
     thread_name = "logger-rig"
 
-    def __init__(self, options: LoggerRigOptions | None = None, wheels: WheelSet | None = None,
-                 sensor_inputs: Callable[[float], SensorInputs] | None = None, image: str | Path | None = None,
-                 elf: Path | None = None, eeprom: bytes | None = None, imu_errors: Mapping[str, dict] | None = None):
+    def __init__(
+        self,
+        options: LoggerRigOptions | None = None,
+        wheels: WheelSet | None = None,
+        sensor_inputs: Callable[[float], SensorInputs] | None = None,
+        image: str | Path | None = None,
+        elf: Path | None = None,
+        eeprom: bytes | None = None,
+        imu_errors: Mapping[str, dict] | None = None,
+    ):
         self.options = options or LoggerRigOptions()
         o = self.options
         self.counts_per_rev = int(load_params().wheel_counts_per_rev)
@@ -455,19 +486,28 @@ class LoggerRig(BackgroundRig):
             self.chip.close()
             raise
         self.relay: SerialRelay | None = None
-        self.faults = ByteFaults(o.serial_corrupt_rate, o.serial_drop_rate, o.serial_seed, o.serial_faults) \
-            if o.serial_faulty else None
+        self.faults = (
+            ByteFaults(o.serial_corrupt_rate, o.serial_drop_rate, o.serial_seed, o.serial_faults) if o.serial_faulty else None
+        )
         self._sensor_waits = 0
-        self._cycle = 0             # rig time in cycles
-        self._off_cycles = 0        # rig cycles during which the chip was off (rig time - chip time)
+        self._cycle = 0  # rig time in cycles
+        self._off_cycles = 0  # rig cycles during which the chip was off (rig time - chip time)
         self.powered = True
         self.run_level = 0
-        self._run_changes = collections.deque(sorted(
-            (round(t * F_CPU_HZ), level) for t, level in ((o.run_at_s, 1), (o.run_off_s, 0)) if math.isfinite(t)))
-        self._events = sorted((t, name) for name, t in (
-            ("card_removed", o.card_removed_at_s), ("card_reinserted", o.card_reinserted_at_s),
-            ("write_error", o.write_error_at_s), ("power_cut", o.power_cut_at_s),
-            ("power_restore", o.power_restore_at_s)) if math.isfinite(t))
+        self._run_changes = collections.deque(
+            sorted((round(t * F_CPU_HZ), level) for t, level in ((o.run_at_s, 1), (o.run_off_s, 0)) if math.isfinite(t))
+        )
+        self._events = sorted(
+            (t, name)
+            for name, t in (
+                ("card_removed", o.card_removed_at_s),
+                ("card_reinserted", o.card_reinserted_at_s),
+                ("write_error", o.write_error_at_s),
+                ("power_cut", o.power_cut_at_s),
+                ("power_restore", o.power_restore_at_s),
+            )
+            if math.isfinite(t)
+        )
         self._events = sorted([*self._events, *((t, "card_stall") for t in o.card_stall_at_s)])
         self.events_done: list[tuple[float, str]] = []  # (rig time, what) of every fault applied
         self.stalls_done: list[float] = []  # rig time each card stall began (the card's data response)
@@ -652,10 +692,15 @@ class LoggerRig(BackgroundRig):
         with self._lock:
             t = self.time_s
             rows = self.sensors.rows[-1:] if self.sensors.rows else []
-            truth = {"t_s": t, "firmware_t_s": t - self.time_off_s(), "powered": self.powered, "run": self.run_level,
-                     "wheel_counts": [int(c) for c in self.wheel_counts_at(t)],
-                     "events": [{"t_s": at, "what": what} for at, what in self.events_done],
-                     "card_stalls_s": list(self.stalls_done)}
+            truth = {
+                "t_s": t,
+                "firmware_t_s": t - self.time_off_s(),
+                "powered": self.powered,
+                "run": self.run_level,
+                "wheel_counts": [int(c) for c in self.wheel_counts_at(t)],
+                "events": [{"t_s": at, "what": what} for at, what in self.events_done],
+                "card_stalls_s": list(self.stalls_done),
+            }
             if rows:
                 truth.update(zip(RigSensors.COLUMNS[1:], (int(v) for v in rows[0][1:])))
             truth["phi_rad"] = self.sensor_inputs(t).phi_rad

@@ -35,15 +35,15 @@ import numpy as np
 from hil_sim.errors import InputError
 
 G0_M_S2 = 9.80665
-MIN_STILL_S = 0.5              # a shorter still period gives no reliable estimate
-REFERENCE_S = 0.2              # the starting level is the median over this long
-GUARD_S = 0.1                  # dropped before the change that ended the still period
-WHEEL_STILL_COUNTS = 2         # wheel counts within this many of the first are still (an encoder at an edge flickers)
-GYRO_QUIET_RAD_S = 0.05        # 3 dps from the starting level: motion (the LSM9DS1's noise is about 0.16 dps RMS)
-ACCEL_QUIET_M_S2 = 0.5         # the same for the specific force
-GYRO_STILL_STD_RAD_S = 0.02    # standard deviations above these are not a still signal
+MIN_STILL_S = 0.5  # a shorter still period gives no reliable estimate
+REFERENCE_S = 0.2  # the starting level is the median over this long
+GUARD_S = 0.1  # dropped before the change that ended the still period
+WHEEL_STILL_COUNTS = 2  # wheel counts within this many of the first are still (an encoder at an edge flickers)
+GYRO_QUIET_RAD_S = 0.05  # 3 dps from the starting level: motion (the LSM9DS1's noise is about 0.16 dps RMS)
+ACCEL_QUIET_M_S2 = 0.5  # the same for the specific force
+GYRO_STILL_STD_RAD_S = 0.02  # standard deviations above these are not a still signal
 ACCEL_STILL_STD_M_S2 = 0.2
-ACCEL_NORM_TOL_M_S2 = 1.0      # about 0.1 g; the datasheet's typical zero-g offset is 90 mg per axis
+ACCEL_NORM_TOL_M_S2 = 1.0  # about 0.1 g; the datasheet's typical zero-g offset is 90 mg per axis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,8 +61,7 @@ class ImuSamples:
         t = np.asarray(self.t_s, float)
         a, w = np.asarray(self.accel_m_s2, float), np.asarray(self.gyro_rad_s, float)
         if t.ndim != 1 or a.shape != (t.size, 3) or w.shape != (t.size, 3):
-            raise InputError(f"IMU samples need t (n,), accel (n, 3) and gyro (n, 3); got {t.shape}, {a.shape}, "
-                             f"{w.shape}")
+            raise InputError(f"IMU samples need t (n,), accel (n, 3) and gyro (n, 3); got {t.shape}, {a.shape}, {w.shape}")
         if t.size > 1 and np.any(np.diff(t) < 0):
             raise InputError("IMU sample times must not decrease")
         object.__setattr__(self, "t_s", t)
@@ -76,7 +75,7 @@ class StillPeriod:
 
     t0_s: float
     t1_s: float
-    ended_by: str      # "motion start", "wheels", "<body> gyro", "<body> accel", "end of data" or "no data"
+    ended_by: str  # "motion start", "wheels", "<body> gyro", "<body> accel", "end of data" or "no data"
 
     @property
     def duration_s(self) -> float:
@@ -101,18 +100,28 @@ class ImuBias:
 
     def as_dict(self) -> dict:
         """JSON fields (NaN as None)."""
+
         def listed(v):
             return [None if not math.isfinite(x) else float(x) for x in v]
 
         def number(x):
             return None if not math.isfinite(x) else float(x)
 
-        return {"accel_bias_m_s2": listed(self.accel_bias_m_s2), "accel_stderr_m_s2": listed(self.accel_stderr_m_s2),
-                "gyro_bias_rad_s": listed(self.gyro_bias_rad_s), "gyro_stderr_rad_s": listed(self.gyro_stderr_rad_s),
-                "accel_std_m_s2": listed(self.accel_std_m_s2), "gyro_std_rad_s": listed(self.gyro_std_rad_s),
-                "accel_norm_m_s2": number(self.accel_norm_m_s2), "still_s": [number(self.still.t0_s), number(self.still.t1_s)],
-                "still_duration_s": number(self.still.duration_s), "still_ended_by": self.still.ended_by,
-                "samples": self.samples, "reliable": self.reliable, "reasons": list(self.reasons)}
+        return {
+            "accel_bias_m_s2": listed(self.accel_bias_m_s2),
+            "accel_stderr_m_s2": listed(self.accel_stderr_m_s2),
+            "gyro_bias_rad_s": listed(self.gyro_bias_rad_s),
+            "gyro_stderr_rad_s": listed(self.gyro_stderr_rad_s),
+            "accel_std_m_s2": listed(self.accel_std_m_s2),
+            "gyro_std_rad_s": listed(self.gyro_std_rad_s),
+            "accel_norm_m_s2": number(self.accel_norm_m_s2),
+            "still_s": [number(self.still.t0_s), number(self.still.t1_s)],
+            "still_duration_s": number(self.still.duration_s),
+            "still_ended_by": self.still.ended_by,
+            "samples": self.samples,
+            "reliable": self.reliable,
+            "reasons": list(self.reasons),
+        }
 
 
 def _first_departure(t, values, tol, start) -> float:
@@ -124,8 +133,9 @@ def _first_departure(t, values, tol, start) -> float:
     return float(t[np.argmax(off)]) if off.any() else math.inf
 
 
-def still_period(imus: Mapping[str, ImuSamples], wheel_t_s=None, wheel_counts=None,
-                 motion_start_s: float | None = None) -> StillPeriod:
+def still_period(
+    imus: Mapping[str, ImuSamples], wheel_t_s=None, wheel_counts=None, motion_start_s: float | None = None
+) -> StillPeriod:
     """The still start common to every body (see the module docstring, step 1).
 
     imus: body name -> ImuSamples; wheel_t_s (m,) and wheel_counts (m, k): the encoders over the same clock
@@ -171,17 +181,16 @@ def _stderr(x: np.ndarray, lsb: float) -> np.ndarray:
     if n < 2:
         return np.full(x.shape[1], math.nan)
     d = x - x.mean(axis=0)
-    var = (d ** 2).sum(axis=0) / (n - 1)
+    var = (d**2).sum(axis=0) / (n - 1)
     num = (d[1:] * d[:-1]).sum(axis=0)
-    den = (d ** 2).sum(axis=0)
+    den = (d**2).sum(axis=0)
     r = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
     r = np.clip(r + (1 + 4 * r) / n, 0.0, 0.99)  # less Kendall's small-sample bias of the estimate, -(1 + 4r) / n
     n_eff = n * (1 - r) / (1 + r)
-    return np.sqrt(var / n_eff + lsb ** 2 / 12.0)
+    return np.sqrt(var / n_eff + lsb**2 / 12.0)
 
 
-def imu_bias(imu: ImuSamples, still: StillPeriod, gravity_m_s2: float = G0_M_S2,
-             min_still_s: float = MIN_STILL_S) -> ImuBias:
+def imu_bias(imu: ImuSamples, still: StillPeriod, gravity_m_s2: float = G0_M_S2, min_still_s: float = MIN_STILL_S) -> ImuBias:
     """One body's offsets over a still period (module docstring, steps 2 and 3)."""
     inside = (imu.t_s >= still.t0_s) & (imu.t_s < still.t1_s) if math.isfinite(still.t0_s) else np.zeros(0, bool)
     a, w = imu.accel_m_s2[inside], imu.gyro_rad_s[inside]
@@ -202,12 +211,28 @@ def imu_bias(imu: ImuSamples, still: StillPeriod, gravity_m_s2: float = G0_M_S2,
         reasons.append(f"gyro not quiet (std up to {std_w.max():.3g} rad/s)")
     if np.any(std_a > ACCEL_STILL_STD_M_S2):
         reasons.append(f"accelerometer not quiet (std up to {std_a.max():.3g} m/s^2)")
-    return ImuBias(mean_a - np.array([0.0, 0.0, gravity_m_s2]), _stderr(a, imu.accel_lsb_m_s2), mean_w,
-                   _stderr(w, imu.gyro_lsb_rad_s), std_a, std_w, norm, still, n, not reasons, tuple(reasons))
+    return ImuBias(
+        mean_a - np.array([0.0, 0.0, gravity_m_s2]),
+        _stderr(a, imu.accel_lsb_m_s2),
+        mean_w,
+        _stderr(w, imu.gyro_lsb_rad_s),
+        std_a,
+        std_w,
+        norm,
+        still,
+        n,
+        not reasons,
+        tuple(reasons),
+    )
 
 
-def imu_biases(imus: Mapping[str, ImuSamples | None], wheel_t_s=None, wheel_counts=None,
-               motion_start_s: float | None = None, gravity_m_s2: float = G0_M_S2) -> dict[str, ImuBias]:
+def imu_biases(
+    imus: Mapping[str, ImuSamples | None],
+    wheel_t_s=None,
+    wheel_counts=None,
+    motion_start_s: float | None = None,
+    gravity_m_s2: float = G0_M_S2,
+) -> dict[str, ImuBias]:
     """Each present body's offsets at rest over their common still start (still_period, then imu_bias)."""
     present = {name: imu for name, imu in imus.items() if imu is not None}
     still = still_period(present, wheel_t_s, wheel_counts, motion_start_s)

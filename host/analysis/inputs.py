@@ -59,8 +59,10 @@ def trial_from_csv(path: Path) -> TrialData:
     steps = np.diff(columns["t"])
     if not np.all(steps > 0):
         bad = int(np.argmax(steps <= 0)) + 3
-        raise InputError(f"{path}: line {bad}: t must increase from row to row (it goes from "
-                         f"{columns['t'][bad - 3]:g} to {columns['t'][bad - 2]:g} s)")
+        raise InputError(
+            f"{path}: line {bad}: t must increase from row to row (it goes from "
+            f"{columns['t'][bad - 3]:g} to {columns['t'][bad - 2]:g} s)"
+        )
     rear = columns.get("wheel_rear")
     return TrialData(columns["t"], columns["wheel_fl"], columns["wheel_fr"], columns["joint"], rear)
 
@@ -83,11 +85,20 @@ def trial_from_log(path: Path) -> TrialData:
     if starts:  # the wheels before the start of motion, for finding the IMUs' still period
         pre_t = t[~keep] - t0
         pre_counts = np.column_stack([counts[w][~keep] for w in ("fl", "fr", "r")])
-    return TrialData(t[keep] - t0, counts["fl"][keep], counts["fr"][keep],
-                     np.asarray(enc.si["phi_rad"], float)[keep], counts["r"][keep],
-                     getattr(header, "amp_deg", None), getattr(header, "freq_hz", None),
-                     getattr(header, "beta_rad", None) or 0.0, head_imu=imus["head"], tail_imu=imus["tail"],
-                     pre_motion_t_s=pre_t, pre_motion_wheel_counts=pre_counts)
+    return TrialData(
+        t[keep] - t0,
+        counts["fl"][keep],
+        counts["fr"][keep],
+        np.asarray(enc.si["phi_rad"], float)[keep],
+        counts["r"][keep],
+        getattr(header, "amp_deg", None),
+        getattr(header, "freq_hz", None),
+        getattr(header, "beta_rad", None) or 0.0,
+        head_imu=imus["head"],
+        tail_imu=imus["tail"],
+        pre_motion_t_s=pre_t,
+        pre_motion_wheel_counts=pre_counts,
+    )
 
 
 def _wheel_sign(header, wheel: str) -> int:
@@ -118,8 +129,13 @@ def _imu_samples(log, stream: str, t0: float) -> ImuSamples | None:
     if "read_err" in s.bits:
         keep &= ~s.bits["read_err"]
     cal = log.header.cal
-    return ImuSamples(t[keep] - t0, accel[keep], gyro[keep], _cal(cal, "accel_lsb_mg") * 9.80665e-3,
-                      math.radians(_cal(cal, "gyro_lsb_mdps") * 1e-3))
+    return ImuSamples(
+        t[keep] - t0,
+        accel[keep],
+        gyro[keep],
+        _cal(cal, "accel_lsb_mg") * 9.80665e-3,
+        math.radians(_cal(cal, "gyro_lsb_mdps") * 1e-3),
+    )
 
 
 def _cal(cal: dict, name: str) -> float:

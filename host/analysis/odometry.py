@@ -44,8 +44,9 @@ def counts_to_metres(counts, counts_per_rev: float, diameter_m: float) -> np.nda
     return np.asarray(counts, float) * (math.pi * diameter_m / counts_per_rev)
 
 
-def head_pose(left_m, right_m, track_width_m: float, x0_m: float = 0.0, y0_m: float = 0.0,
-              theta0_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def head_pose(
+    left_m, right_m, track_width_m: float, x0_m: float = 0.0, y0_m: float = 0.0, theta0_rad: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """x, y, theta of the head's centre of mass from the front wheels' rolled distances (midpoint rule)."""
     left, right = np.asarray(left_m, float), np.asarray(right_m, float)
     d_left, d_right = np.diff(left, prepend=left[:1]), np.diff(right, prepend=right[:1])

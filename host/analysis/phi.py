@@ -31,16 +31,21 @@ class PhiFit:
     amplitude_rad: float
     offset_rad: float
     phase_rad: float
-    harmonic_ratio: float      # sqrt(a2^2 + a3^2) / a1: 0 for a pure sine
+    harmonic_ratio: float  # sqrt(a2^2 + a3^2) / a1: 0 for a pure sine
     trough_flattening: float
     rms_residual_rad: float
 
     def as_dict(self) -> dict:
         """JSON fields in degrees."""
-        return {"freq_hz": self.freq_hz, "amplitude_deg": math.degrees(self.amplitude_rad),
-                "offset_deg": math.degrees(self.offset_rad), "phase_rad": self.phase_rad,
-                "harmonic_ratio": self.harmonic_ratio, "trough_flattening": self.trough_flattening,
-                "rms_residual_deg": math.degrees(self.rms_residual_rad)}
+        return {
+            "freq_hz": self.freq_hz,
+            "amplitude_deg": math.degrees(self.amplitude_rad),
+            "offset_deg": math.degrees(self.offset_rad),
+            "phase_rad": self.phase_rad,
+            "harmonic_ratio": self.harmonic_ratio,
+            "trough_flattening": self.trough_flattening,
+            "rms_residual_deg": math.degrees(self.rms_residual_rad),
+        }
 
 
 def estimate_frequency(t_s, phi_rad) -> float:
@@ -56,7 +61,7 @@ def estimate_frequency(t_s, phi_rad) -> float:
     k = int(np.argmax(spectrum[1:]) + 1)
     if k + 1 >= spectrum.size or spectrum[k] <= 0:
         raise InputError("phi: no oscillation found to estimate the tail frequency from")
-    a, b, c = np.log(spectrum[k - 1:k + 2] + 1e-300)
+    a, b, c = np.log(spectrum[k - 1 : k + 2] + 1e-300)
     shift = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) != 0 else 0.0
     return float(freqs[k] + shift * (freqs[1] - freqs[0]))
 
@@ -102,5 +107,4 @@ def fit_phi(t_s, phi_rad, freq_hz: float | None = None, fit_frequency: bool = Tr
     flattening = 1.0 - float(np.mean(troughs)) / float(np.mean(peaks)) if peaks and np.mean(peaks) > 0 else 0.0
     phase = math.atan2(coef[2], coef[1]) - 2 * math.pi * freq * t[0]  # of a1 sin(2 pi f t + phase), absolute t
     phase = (phase + math.pi) % (2 * math.pi) - math.pi
-    return PhiFit(freq, a1, offset, phase, higher / a1 if a1 > 0 else math.inf, flattening,
-                  float(np.sqrt(np.mean(residual**2))))
+    return PhiFit(freq, a1, offset, phase, higher / a1 if a1 > 0 else math.inf, flattening, float(np.sqrt(np.mean(residual**2))))

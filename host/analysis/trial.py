@@ -24,7 +24,7 @@ from host.analysis.window import DEFAULT_WINDOW_S, Detrended, detrend, window_ma
 from host.protocol import SPEC
 
 DEFAULT_RAMP_S = SPEC.params["ramp_s"].default  # the drive's amplitude ramp-in, used for the commanded model run
-AMPLITUDE_SHORT_DEG = 1.0     # a realized amplitude this far below (or above) the commanded one is reported
+AMPLITUDE_SHORT_DEG = 1.0  # a realized amplitude this far below (or above) the commanded one is reported
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,13 +59,17 @@ class ModelRun:
     trajectory: Trajectory
     detrended: Detrended
     steady: SteadyState
-    velocity_error: float        # (trial v_ss - model v_ss) / model v_ss
-    trajectory_rms_m: float      # RMS lateral distance between the detrended paths over the window
+    velocity_error: float  # (trial v_ss - model v_ss) / model v_ss
+    trajectory_rms_m: float  # RMS lateral distance between the detrended paths over the window
 
     def as_dict(self) -> dict:
         """JSON fields."""
-        return {"v_ss_m_s": self.steady.v_ss_m_s, "steady": self.steady.steady, "velocity_error": self.velocity_error,
-                "trajectory_rms_m": self.trajectory_rms_m}
+        return {
+            "v_ss_m_s": self.steady.v_ss_m_s,
+            "steady": self.steady.steady,
+            "velocity_error": self.velocity_error,
+            "trajectory_rms_m": self.trajectory_rms_m,
+        }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,10 +90,17 @@ class TrialAnalysis:
     def as_dict(self) -> dict:
         """The analysis JSON."""
         phi = self.phi.as_dict()
-        out = {"v_ss_m_s": self.steady.v_ss_m_s, "steady": self.steady.steady, "steady_state": self.steady.as_dict(),
-               "freq_hz": self.freq_hz, "freq_source": self.freq_source, "window_s": list(self.window_s),
-               "distance_m": self.odometry.distance_m, "rear_wheel_mismatch_m": self.odometry.rear_mismatch_m,
-               "phi": {"realized": phi, "commanded_amp_deg": self.amp_deg}}
+        out = {
+            "v_ss_m_s": self.steady.v_ss_m_s,
+            "steady": self.steady.steady,
+            "steady_state": self.steady.as_dict(),
+            "freq_hz": self.freq_hz,
+            "freq_source": self.freq_source,
+            "window_s": list(self.window_s),
+            "distance_m": self.odometry.distance_m,
+            "rear_wheel_mismatch_m": self.odometry.rear_mismatch_m,
+            "phi": {"realized": phi, "commanded_amp_deg": self.amp_deg},
+        }
         if self.amp_deg is not None:
             out["phi"]["amplitude_error_deg"] = phi["amplitude_deg"] - self.amp_deg
             out["phi"]["amplitude_short"] = bool(self.amp_deg - phi["amplitude_deg"] > AMPLITUDE_SHORT_DEG)
@@ -114,8 +125,9 @@ def _path_rms(a: Detrended, b: Detrended) -> float:
     return float(np.sqrt(np.mean((a.y_m[inside] - yb) ** 2)))
 
 
-def _model_run(label: str, params: Params, phi_input, duration_s: float, trial: Detrended, trial_v: float,
-               window_s, period_s: float) -> ModelRun:
+def _model_run(
+    label: str, params: Params, phi_input, duration_s: float, trial: Detrended, trial_v: float, window_s, period_s: float
+) -> ModelRun:
     traj = simulate(params, phi_input, duration_s)
     det = detrend(traj.t_s, traj.x_m, traj.y_m, traj.x2_m, traj.y2_m, window_s)
     steady = steady_state_velocity(det.t_s, det.x_m, period_s, (det.t_s[0], det.t_s[-1]))
@@ -134,15 +146,21 @@ def trial_imu_biases(data: TrialData, params: Params) -> dict[str, ImuBias] | No
     wheels = np.column_stack(counts)
     motion_start = None
     if data.pre_motion_t_s is not None and data.pre_motion_wheel_counts is not None:
-        pre = np.asarray(data.pre_motion_wheel_counts).reshape(len(data.pre_motion_t_s), -1)[:, :wheels.shape[1]]
+        pre = np.asarray(data.pre_motion_wheel_counts).reshape(len(data.pre_motion_t_s), -1)[:, : wheels.shape[1]]
         t = np.concatenate([np.asarray(data.pre_motion_t_s, float), t])
         wheels = np.vstack([pre, wheels])
         motion_start = 0.0
     return imu_biases({"head": data.head_imu, "tail": data.tail_imu}, t, wheels, motion_start, params.g)
 
 
-def analyze_trial(data: TrialData, params: Params, window_s: tuple[float, float] = DEFAULT_WINDOW_S,
-                  freq_hz: float | None = None, with_model: bool = True, ramp_s: float = DEFAULT_RAMP_S) -> TrialAnalysis:
+def analyze_trial(
+    data: TrialData,
+    params: Params,
+    window_s: tuple[float, float] = DEFAULT_WINDOW_S,
+    freq_hz: float | None = None,
+    with_model: bool = True,
+    ramp_s: float = DEFAULT_RAMP_S,
+) -> TrialAnalysis:
     """Analyse one trial. The tail frequency is freq_hz, else the trial's commanded one, else estimated
     from the joint signal. Raises InputError when the data cannot carry the analysis (too short, the
     window outside the run, no oscillation)."""
@@ -166,10 +184,18 @@ def analyze_trial(data: TrialData, params: Params, window_s: tuple[float, float]
         duration = float(t[-1] - t[0])
         if data.amp_deg is not None:
             commanded = SinePhi(math.radians(data.amp_deg), freq, data.beta_rad, ramp_s)
-            models["commanded"] = _model_run("commanded", params, commanded, duration, det, steady.v_ss_m_s,
-                                             window_s, period)
+            models["commanded"] = _model_run("commanded", params, commanded, duration, det, steady.v_ss_m_s, window_s, period)
         measured = SampledPhi(t - t[0], odo.phi_rad, freq)
-        models["measured_phi"] = _model_run("measured_phi", params, measured, duration, det, steady.v_ss_m_s,
-                                            window_s, period)
-    return TrialAnalysis(freq, source, (float(window_s[0]), float(window_s[1])), odo, det, steady, phi_fit,
-                         data.amp_deg, models, trial_imu_biases(data, params))
+        models["measured_phi"] = _model_run("measured_phi", params, measured, duration, det, steady.v_ss_m_s, window_s, period)
+    return TrialAnalysis(
+        freq,
+        source,
+        (float(window_s[0]), float(window_s[1])),
+        odo,
+        det,
+        steady,
+        phi_fit,
+        data.amp_deg,
+        models,
+        trial_imu_biases(data, params),
+    )

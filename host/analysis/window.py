@@ -27,8 +27,8 @@ class Detrended:
     y_m: np.ndarray
     x2_m: np.ndarray
     y2_m: np.ndarray
-    angle_rad: float   # the fitted line's direction, from +x
-    offset_m: float    # its intercept with x = 0
+    angle_rad: float  # the fitted line's direction, from +x
+    offset_m: float  # its intercept with x = 0
 
 
 def window_mask(t_s, window_s: tuple[float, float] = DEFAULT_WINDOW_S) -> np.ndarray:

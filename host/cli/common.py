@@ -39,8 +39,9 @@ def floats(text: str) -> list[float]:
         try:
             values.append(float(item))
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected numbers, got '{text}' ('{item}' is not a number; give "
-                                             "comma-separated numbers)") from None
+            raise argparse.ArgumentTypeError(
+                f"expected numbers, got '{text}' ('{item}' is not a number; give comma-separated numbers)"
+            ) from None
     if not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected finite numbers, got '{text}'")
     return values
@@ -81,8 +82,13 @@ def add_device_options(parser: argparse.ArgumentParser, board: str, rig_set_help
     parser.add_argument(
         "--rig-set", metavar="NAME=VALUE", action="append", default=[], dest="rig_sets", help=f"{rig_set_help} (repeatable)"
     )
-    parser.add_argument("--record", type=Path, metavar="FILE", help="virtual only: write every byte of the link, each "
-                        "way, with its emulated cycle (JSON lines; `landfish rig replay FILE` runs it again)")
+    parser.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE",
+        help="virtual only: write every byte of the link, each "
+        "way, with its emulated cycle (JSON lines; `landfish rig replay FILE` runs it again)",
+    )
     parser.add_argument("--json", action="store_true", help="machine-readable output on stdout")
 
 
@@ -112,10 +118,15 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
         help="a virtual landfish setting: plant (stop_pos_deg=41), logger (card_mb=128) or landfish "
         "(perturb=true, imu_seed=3); repeatable",
     )
-    parser.add_argument("--rtc-epoch", type=int, metavar="UNIX_S", dest="rtc_epoch_s",
-                        help="set the logger's clock to this (s since 1970, UTC) before each trial (default: a fixed "
-                             "epoch on a virtual rig, so its logs are the same every run; this computer's clock on a "
-                             "real robot)")
+    parser.add_argument(
+        "--rtc-epoch",
+        type=int,
+        metavar="UNIX_S",
+        dest="rtc_epoch_s",
+        help="set the logger's clock to this (s since 1970, UTC) before each trial (default: a fixed "
+        "epoch on a virtual rig, so its logs are the same every run; this computer's clock on a "
+        "real robot)",
+    )
     add_params_options(parser)
     parser.add_argument(
         "--window",

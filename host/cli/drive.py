@@ -84,8 +84,13 @@ def _drive_run(args, session) -> int:
         if args.no_calibrate:
             raise LandfishError("the drive is not calibrated: run `landfish drive calibrate` or drop --no-calibrate")
         client.calibrate()
-    client.set_all([(name, value) for name, value in (("freq_hz", args.freq), ("amp_deg", args.amp_deg),
-                                                       ("beta_rad", args.beta)) if value is not None])
+    client.set_all(
+        [
+            (name, value)
+            for name, value in (("freq_hz", args.freq), ("amp_deg", args.amp_deg), ("beta_rad", args.beta))
+            if value is not None
+        ]
+    )
     limit = client.motor_limit()
     if not args.json:
         print(_motor_limit_text(limit), flush=True)

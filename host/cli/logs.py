@@ -132,8 +132,9 @@ def cmd_logs(args) -> int:
     if args.logs_action == "download":
         return cmd_download(args)
     # A bar while the reader scans (on a terminal): a long file of bad blocks takes a while.
-    with tqdm(unit="B", unit_scale=True, desc=f"scanning {args.file.name}", leave=False,
-              disable=True if args.json else None) as bar:
+    with tqdm(
+        unit="B", unit_scale=True, desc=f"scanning {args.file.name}", leave=False, disable=True if args.json else None
+    ) as bar:
 
         def progress(done, total):
             bar.total = total

@@ -172,8 +172,13 @@ def cmd_sweep(args) -> int:
         return cmd_sweep_robot(args)
     spec = SweepSpec(params_from_args(args), args.duration, window_from_args(args), args.beta, args.ramp)
     rows = run_sweep(
-        spec, args.freqs, args.amps_deg, workers=args.workers, scheduler=args.scheduler,
-        progress=False if args.json else None, note=lambda text: print(text, file=sys.stderr),
+        spec,
+        args.freqs,
+        args.amps_deg,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=False if args.json else None,
+        note=lambda text: print(text, file=sys.stderr),
     )
     write_csv_rows(args.out, SWEEP_COLUMNS, ([getattr(r, c) for c in SWEEP_COLUMNS] for r in rows))
     if args.plot:

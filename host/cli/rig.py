@@ -43,8 +43,9 @@ def cmd_rig_up(args) -> int:
 
 def cmd_rig_replay(args) -> int:
     """Replay a recording against the boards' current ELFs: exit 0 when every byte is the same, EXIT_DIVERGED when not."""
-    with tqdm(total=100, bar_format="replaying: {percentage:3.0f}%|{bar}| [{elapsed}]", leave=False,
-              disable=True if args.json else None) as bar:
+    with tqdm(
+        total=100, bar_format="replaying: {percentage:3.0f}%|{bar}| [{elapsed}]", leave=False, disable=True if args.json else None
+    ) as bar:
 
         def progress(fraction: float) -> None:
             bar.n = round(100 * fraction)
@@ -55,8 +56,10 @@ def cmd_rig_replay(args) -> int:
         print_json(result.as_dict())
     elif result.identical:
         compared = ", ".join(f"{name} {n} bytes" for name, n in result.board_bytes.items())
-        print(f"identical: the {result.board} rig answered every recorded byte the same ({compared}, "
-              f"{result.as_dict()['emulated_s']:.3f} s emulated)")
+        print(
+            f"identical: the {result.board} rig answered every recorded byte the same ({compared}, "
+            f"{result.as_dict()['emulated_s']:.3f} s emulated)"
+        )
     else:
         print(f"diverged: {result.divergence.describe()}")
     changed = [name for name, differs in result.elf_changed.items() if differs]
@@ -86,18 +89,27 @@ def register(sub) -> None:
     )
     a.add_argument("--seconds", type=float, help="stop after this many seconds")
     pace = a.add_mutually_exclusive_group()
-    pace.add_argument("--realtime", action="store_true", help="pace the rig at real time (1 emulated second per "
-                      "second), so a person or a tool sees the boards' true timing")
-    pace.add_argument("--speed", type=float, metavar="X", help="pace the rig at X emulated seconds per second "
-                      "(default: as fast as the machine allows)")
+    pace.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the rig at real time (1 emulated second per second), so a person or a tool sees the boards' true timing",
+    )
+    pace.add_argument(
+        "--speed",
+        type=float,
+        metavar="X",
+        help="pace the rig at X emulated seconds per second (default: as fast as the machine allows)",
+    )
     a.add_argument("--json", action="store_true", help="only the JSON line of ports and board (no note on stderr)")
     a.set_defaults(func=cmd_rig_up)
-    a = rig_actions.add_parser("replay", help="run the boards' current firmware against a recording (--record) and "
-                               "report the first byte they answer differently")
+    a = rig_actions.add_parser(
+        "replay",
+        help="run the boards' current firmware against a recording (--record) and report the first byte they answer differently",
+    )
     a.add_argument("file", type=Path, metavar="FILE", help="a recording written by --record")
-    a.add_argument("--drive-elf", type=Path, metavar="PATH", help="the drive firmware to replay (default: this "
-                   "checkout's build)")
-    a.add_argument("--logger-elf", type=Path, metavar="PATH", help="the logger firmware to replay (default: this "
-                   "checkout's build)")
+    a.add_argument("--drive-elf", type=Path, metavar="PATH", help="the drive firmware to replay (default: this checkout's build)")
+    a.add_argument(
+        "--logger-elf", type=Path, metavar="PATH", help="the logger firmware to replay (default: this checkout's build)"
+    )
     a.add_argument("--json", action="store_true", help="the result as JSON (identical, divergence, byte counts)")
     a.set_defaults(func=cmd_rig_replay)

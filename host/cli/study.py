@@ -166,7 +166,10 @@ def register(sub) -> None:
         help="run the virtual trials as tasks on this "
         "dask.distributed cluster (the boards' ELFs go with them; resumable as ever)",
     )
-    p.add_argument("--record", action="store_true", help="virtual only: record each trial's links into its folder "
-                   "(rig-record.jsonl; `landfish rig replay` runs one again)")
+    p.add_argument(
+        "--record",
+        action="store_true",
+        help="virtual only: record each trial's links into its folder (rig-record.jsonl; `landfish rig replay` runs one again)",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary (trials, ok, doubtful, failed, report)")
     p.set_defaults(func=cmd_study)

@@ -70,8 +70,13 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=45.0, metavar="S", help="gait length (default 45 s)")
     p.add_argument("--trial-id", metavar="ID", help="names the log's trial (default f<freq>_a<amp>)")
     add_robot_options(p)
-    p.add_argument("--record", type=Path, metavar="FILE", help="virtual only: write every byte of both boards' links "
-                   "with its emulated cycle (JSON lines; `landfish rig replay FILE` runs it again)")
+    p.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE",
+        help="virtual only: write every byte of both boards' links "
+        "with its emulated cycle (JSON lines; `landfish rig replay FILE` runs it again)",
+    )
     p.add_argument("--out", required=True, type=Path, metavar="DIR")
     p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
     p.set_defaults(func=cmd_trial)

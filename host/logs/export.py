@@ -33,11 +33,10 @@ def table(log: Log, stream: str | None = None) -> dict[str, np.ndarray]:
     rank = np.empty(order.size, dtype=np.int64)
     rank[order] = np.arange(order.size)
     n = order.size
-    cols: dict[str, np.ndarray] = {"stream": np.array([streams[i].name for i in which[order]], dtype=object),
-                                   "t_s": t[order]}
+    cols: dict[str, np.ndarray] = {"stream": np.array([streams[i].name for i in which[order]], dtype=object), "t_s": t[order]}
     start = 0
     for s in streams:
-        rows = rank[start:start + len(s)]
+        rows = rank[start : start + len(s)]
         start += len(s)
         for name, values in s.columns().items():
             full = np.ma.masked_all(n, dtype=values.dtype)
@@ -83,6 +82,9 @@ def export(log: Log, path: str | Path, stream: str | None = None) -> Path:
     cols = table(log, stream)
     if suffix == ".csv":
         return write_csv_columns(path, {name: _csv_column(v) for name, v in cols.items()})
-    metadata = {"landfish.header": log.header.text, "landfish.report": json.dumps(log.report.as_dict()),
-                "landfish.stream": stream or "all"}
+    metadata = {
+        "landfish.header": log.header.text,
+        "landfish.report": json.dumps(log.report.as_dict()),
+        "landfish.stream": stream or "all",
+    }
     return _write_parquet(path, cols, metadata)

@@ -74,7 +74,7 @@ def check_block(buf: bytes, offset: int, view: memoryview | None = None) -> tupl
         return None, "short"
     if not buf.startswith(MAGIC, offset):
         return None, "bad magic"
-    body = (view if view is not None else memoryview(buf))[offset:offset + CRC_OFFSET]
+    body = (view if view is not None else memoryview(buf))[offset : offset + CRC_OFFSET]
     if binascii.crc_hqx(body, 0xFFFF) != buf[offset + CRC_OFFSET] | (buf[offset + CRC_OFFSET + 1] << 8):
         return None, "bad CRC"
     _, kind, version, used, log_id, seq, crc32_prev, word_a, word_b, count, _ = HEAD.unpack_from(buf, offset)
@@ -108,7 +108,8 @@ def block_candidates(buf: bytes, lo: int, hi: int) -> np.ndarray:
             v = np.frombuffer(buf, "<u4", count=words + 1, offset=start)
             kind_version = v[1:] & 0xFFFF
             hit = (v[:-1] == MAGIC_WORD) & (
-                (kind_version == _KIND_WORDS[0]) | (kind_version == _KIND_WORDS[1]) | (kind_version == _KIND_WORDS[2]))
+                (kind_version == _KIND_WORDS[0]) | (kind_version == _KIND_WORDS[1]) | (kind_version == _KIND_WORDS[2])
+            )
             phases.append(np.flatnonzero(hit) * 4 + start)
     at = np.sort(np.concatenate(phases)).astype(np.int64)
     arr = np.frombuffer(buf, dtype=np.uint8)

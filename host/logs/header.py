@@ -90,8 +90,14 @@ class StreamSchema:
     @property
     def dtype(self) -> np.dtype:
         """The packed record payload as a numpy structured dtype."""
-        return np.dtype({"names": [f.name for f in self.fields], "formats": [TYPES[f.type] for f in self.fields],
-                         "offsets": [f.offset_bytes for f in self.fields], "itemsize": self.size})
+        return np.dtype(
+            {
+                "names": [f.name for f in self.fields],
+                "formats": [TYPES[f.type] for f in self.fields],
+                "offsets": [f.offset_bytes for f in self.fields],
+                "itemsize": self.size,
+            }
+        )
 
     @property
     def clock(self) -> Field:
@@ -152,12 +158,23 @@ class Header:
 
     def summary(self) -> dict:
         """JSON-ready description (without the schema's fields)."""
-        return {"version": self.version, "board": self.board, "fw": self.fw, "build": self.build,
-                "log_id": f"{self.log_id:08x}", "rtc": self.rtc.isoformat() if self.rtc else None,
-                "t0_us": self.t0_us, "rate_hz": self.rate_hz, "imu_decimation": self.imu_decimation,
-                "header_blocks": self.header_blocks, "cal": dict(self.cal), "meta": dict(self.meta),
-                "streams": {s.name: {"id": s.id, "record_bytes": s.size, "fields": [f.name for f in s.fields]}
-                            for s in self.streams.values()}}
+        return {
+            "version": self.version,
+            "board": self.board,
+            "fw": self.fw,
+            "build": self.build,
+            "log_id": f"{self.log_id:08x}",
+            "rtc": self.rtc.isoformat() if self.rtc else None,
+            "t0_us": self.t0_us,
+            "rate_hz": self.rate_hz,
+            "imu_decimation": self.imu_decimation,
+            "header_blocks": self.header_blocks,
+            "cal": dict(self.cal),
+            "meta": dict(self.meta),
+            "streams": {
+                s.name: {"id": s.id, "record_bytes": s.size, "fields": [f.name for f in s.fields]} for s in self.streams.values()
+            },
+        }
 
 
 def _fail(line_no: int, message: str):
@@ -243,7 +260,7 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
         words = line.split(" ")
         key = words[0]
         if key in ("cal", "meta"):
-            name, sep, value = line[len(key) + 1:].partition("=")
+            name, sep, value = line[len(key) + 1 :].partition("=")
             if not sep or not NAME.match(name):
                 _fail(line_no, f"a {key} line is '{key} name=value'")
             target = cal if key == "cal" else meta
@@ -253,8 +270,14 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
         elif key == "stream":
             if len(words) != 4 or not NAME.match(words[2]):
                 _fail(line_no, "a stream line is 'stream ID NAME BYTES'")
-            streams.append(_StreamBuilder(_int(words[1], line_no, "a stream id", 1, 255), words[2],
-                                          _int(words[3], line_no, "a stream size", 4, 477), line_no))
+            streams.append(
+                _StreamBuilder(
+                    _int(words[1], line_no, "a stream id", 1, 255),
+                    words[2],
+                    _int(words[3], line_no, "a stream size", 4, 477),
+                    line_no,
+                )
+            )
         elif key in ("f", "b", "e"):
             if not streams:
                 _fail(line_no, f"'{key}' line before any stream line")
@@ -274,16 +297,18 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
                 elif key == "b":
                     bits = 8 * np.dtype(TYPES[target_field.type]).itemsize
                     if target_field.type not in FLAG_TYPES:
-                        problems.append(f"header line {line_no}: flag bits need an unsigned integer field; "
-                                        f"{target_field.name} is {target_field.type}")
+                        problems.append(
+                            f"header line {line_no}: flag bits need an unsigned integer field; "
+                            f"{target_field.name} is {target_field.type}"
+                        )
                     elif not 0 <= value < bits:
-                        problems.append(f"header line {line_no}: bit {value} is outside {target_field.name} "
-                                        f"(bits 0..{bits - 1})")
+                        problems.append(f"header line {line_no}: bit {value} is outside {target_field.name} (bits 0..{bits - 1})")
                     else:
                         s.bits.append((words[1], value, words[3]))
                 elif target_field.type == "f32" or not _fits(value, target_field.type):
-                    problems.append(f"header line {line_no}: enum value {value} is not a value of {target_field.name} "
-                                    f"({target_field.type})")
+                    problems.append(
+                        f"header line {line_no}: enum value {value} is not a value of {target_field.name} ({target_field.type})"
+                    )
                 else:
                     s.enums.setdefault(words[1], {})[value] = words[3]
         elif key in TOP_KEYS:
@@ -297,7 +322,7 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
         elif len(words) == 2 and NAME.match(key) and key not in top:
             top[key] = words[1]
         else:
-            extra[key[:40]] = line[len(key) + 1:]
+            extra[key[:40]] = line[len(key) + 1 :]
     built = [s.build() for s in streams]
     if not built:
         raise LogFormatError("header: no record streams declared")
@@ -317,9 +342,24 @@ def parse_header(text: str, log_id: int = 0, header_blocks: int = 0) -> Header:
         if not NUMBER.match(value) or not math.isfinite(float(value)):
             problems.append(f"header: cal {name} '{value[:40]}' is not a finite number")
     rate_hz = None if rate is None else float(rate)
-    return Header(version, top.get("board", "unknown"), top.get("fw", "unknown"), top.get("build", "unknown"),
-                  _rtc(top.get("rtc"), problems), t0_us, rate_hz, decimation, cal, meta, {s.name: s for s in built},
-                  extra, text, tuple(problems), log_id, header_blocks)
+    return Header(
+        version,
+        top.get("board", "unknown"),
+        top.get("fw", "unknown"),
+        top.get("build", "unknown"),
+        _rtc(top.get("rtc"), problems),
+        t0_us,
+        rate_hz,
+        decimation,
+        cal,
+        meta,
+        {s.name: s for s in built},
+        extra,
+        text,
+        tuple(problems),
+        log_id,
+        header_blocks,
+    )
 
 
 def _optional_int(text: str | None, key: str, problems: list[str], lo: int = 0, hi: int = 2**32 - 1) -> int | None:

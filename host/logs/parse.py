@@ -61,17 +61,17 @@ class ParseReport:
     blocks_read: int = 0
     header_blocks: int = 0
     data_blocks: int = 0
-    bad_blocks: int = 0           # 512-byte slots that failed their checks, and valid blocks that contradict others
-    skipped_bytes: int = 0        # bytes between this log's blocks that are not one of them
+    bad_blocks: int = 0  # 512-byte slots that failed their checks, and valid blocks that contradict others
+    skipped_bytes: int = 0  # bytes between this log's blocks that are not one of them
     skips: list[Skip] = dataclasses.field(default_factory=list)
-    foreign_blocks: int = 0       # valid blocks of another log (stale card space, a second log appended)
-    duplicate_blocks: int = 0     # byte-identical copies of a block already read
+    foreign_blocks: int = 0  # valid blocks of another log (stale card space, a second log appended)
+    duplicate_blocks: int = 0  # byte-identical copies of a block already read
     out_of_order_blocks: int = 0  # blocks found after one with a higher seq
     seq_gaps: list[tuple[int, int]] = dataclasses.field(default_factory=list)  # (first missing seq, count)
     missing_blocks: int = 0
-    torn_tail_bytes: int = 0      # bytes after the last block when there is no trailer: a torn final write
+    torn_tail_bytes: int = 0  # bytes after the last block when there is no trailer: a torn final write
     after_trailer_bytes: int = 0  # bytes after the trailer: unused card space
-    dropped_records: int = 0      # records the logger could not store (its ring buffer was full)
+    dropped_records: int = 0  # records the logger could not store (its ring buffer was full)
     drops: list[tuple[int, float, int]] = dataclasses.field(default_factory=list)  # (seq, t_s, records lost before)
     has_trailer: bool = False
     end_reason: str | None = None
@@ -90,8 +90,15 @@ class ParseReport:
     @property
     def clean(self) -> bool:
         """Complete and verified: trailer, checksum ok, nothing skipped, missing or torn, no problems."""
-        return (self.checksum_ok and not self.skipped_bytes and not self.missing_blocks and not self.torn_tail_bytes
-                and not self.problems and not self.duplicate_blocks and not self.out_of_order_blocks)
+        return (
+            self.checksum_ok
+            and not self.skipped_bytes
+            and not self.missing_blocks
+            and not self.torn_tail_bytes
+            and not self.problems
+            and not self.duplicate_blocks
+            and not self.out_of_order_blocks
+        )
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -103,19 +110,28 @@ class ParseReport:
 
     def lines(self) -> list[str]:
         """A human-readable account, one finding per line."""
-        out = [f"blocks: {self.blocks_read} read ({self.header_blocks} header, {self.data_blocks} data"
-               f"{', trailer' if self.has_trailer else ''}) of {self.file_bytes} bytes"]
-        checksum = {"ok": f"ok (CRC-32 {self.file_crc32:08x})" if self.file_crc32 is not None else "ok",
-                    "mismatch": f"MISMATCH after block {self.verified_through_seq}",
-                    "incomplete": f"unverifiable past block {self.verified_through_seq} (blocks missing)",
-                    "no_trailer": f"no trailer (power cut?): blocks 0..{self.verified_through_seq} verified"}
+        out = [
+            f"blocks: {self.blocks_read} read ({self.header_blocks} header, {self.data_blocks} data"
+            f"{', trailer' if self.has_trailer else ''}) of {self.file_bytes} bytes"
+        ]
+        checksum = {
+            "ok": f"ok (CRC-32 {self.file_crc32:08x})" if self.file_crc32 is not None else "ok",
+            "mismatch": f"MISMATCH after block {self.verified_through_seq}",
+            "incomplete": f"unverifiable past block {self.verified_through_seq} (blocks missing)",
+            "no_trailer": f"no trailer (power cut?): blocks 0..{self.verified_through_seq} verified",
+        }
         out.append(f"checksum: {checksum[self.checksum]}")
         if self.skipped_bytes or self.bad_blocks:
             out.append(f"skipped: {self.skipped_bytes} bytes in {len(self.skips)} places ({self.bad_blocks} bad blocks)")
-        for name, value in (("blocks of another log", self.foreign_blocks), ("duplicate blocks", self.duplicate_blocks),
-                            ("blocks out of order", self.out_of_order_blocks), ("missing blocks", self.missing_blocks),
-                            ("torn tail bytes", self.torn_tail_bytes), ("bytes after the trailer", self.after_trailer_bytes),
-                            ("records dropped by the logger", self.dropped_records)):
+        for name, value in (
+            ("blocks of another log", self.foreign_blocks),
+            ("duplicate blocks", self.duplicate_blocks),
+            ("blocks out of order", self.out_of_order_blocks),
+            ("missing blocks", self.missing_blocks),
+            ("torn tail bytes", self.torn_tail_bytes),
+            ("bytes after the trailer", self.after_trailer_bytes),
+            ("records dropped by the logger", self.dropped_records),
+        ):
             if value:
                 out.append(f"{name}: {value}")
         out.extend(self.problems)
@@ -183,8 +199,10 @@ class Log:
         if s is None or not {"kind", "code", "value"} <= set(s.raw):
             return []
         t_s = s.si.get(s.schema.clock.si_name, np.full(len(s), np.nan))
-        return [Event(float(t), int(us), k, c, int(v)) for t, us, k, c, v in
-                zip(t_s, s.raw["t_us"], s.labels("kind"), s.labels("code"), s.raw["value"])]
+        return [
+            Event(float(t), int(us), k, c, int(v))
+            for t, us, k, c, v in zip(t_s, s.raw["t_us"], s.labels("kind"), s.labels("code"), s.raw["value"])
+        ]
 
     def summary(self) -> dict:
         return {"header": self.header.summary(), "report": self.report.as_dict()}
@@ -292,9 +310,10 @@ def _header(buf: bytes, by_seq: dict[int, Block], first: Block) -> Header:
     for seq in range(count):
         b = by_seq.get(seq)
         if b is None or b.kind != KIND_HEADER or b.count != count or b.word_a != first.word_a:
-            raise LogFormatError(f"header block {seq + 1} of {count} is missing or corrupt: the records cannot be "
-                                 "decoded without it")
-        parts.append(buf[b.offset + HEAD_SIZE:b.offset + HEAD_SIZE + b.used])
+            raise LogFormatError(
+                f"header block {seq + 1} of {count} is missing or corrupt: the records cannot be decoded without it"
+            )
+        parts.append(buf[b.offset + HEAD_SIZE : b.offset + HEAD_SIZE + b.used])
     raw = b"".join(parts)
     if len(raw) != first.word_a:
         raise LogFormatError(f"header text is {len(raw)} bytes, its blocks say {first.word_a}")
@@ -323,7 +342,7 @@ def _resolve(buf: bytes, ours: list[Block]) -> _Resolved:
     top = -1
     for b in ours:
         same = candidates.setdefault(b.seq, [])
-        if any(buf[o.offset:o.end] == buf[b.offset:b.end] for o in same):
+        if any(buf[o.offset : o.end] == buf[b.offset : b.end] for o in same):
             res.duplicates += 1
             res.skips.append(Skip(b.offset, BLOCK_SIZE, f"copy of block {b.seq}"))
             continue
@@ -335,7 +354,7 @@ def _resolve(buf: bytes, ours: list[Block]) -> _Resolved:
         successors = {c.crc32_prev for c in candidates.get(seq + 1, ())}
         chosen = None
         for c in same:
-            if chosen is None and (not successors or zlib.crc32(buf[c.offset:c.end], c.crc32_prev) in successors):
+            if chosen is None and (not successors or zlib.crc32(buf[c.offset : c.end], c.crc32_prev) in successors):
                 chosen = c
                 continue
             res.bad += 1
@@ -442,11 +461,12 @@ def _decode(buf: bytes, header: Header, data: list[Block], report: ParseReport) 
     streams, first = {}, 0
     for sid, s in schemas.items():
         rec = structured[sid]
-        unwrapped = unwrapped_all[first:first + rec.size]
+        unwrapped = unwrapped_all[first : first + rec.size]
         first += rec.size
         raw = {f.name: rec[f.name].astype(rec.dtype[f.name].newbyteorder("=")) for f in s.fields}
-        si = {f.si_name: _si(raw[f.name], unwrapped if f.clock else None, f, names, s.name, report)
-              for f in s.fields if f.si_name}
+        si = {
+            f.si_name: _si(raw[f.name], unwrapped if f.clock else None, f, names, s.name, report) for f in s.fields if f.si_name
+        }
         bits = {name: ((raw[field].astype(np.int64) >> bit) & 1).astype(bool) for field, bit, name in s.bits}
         streams[s.name] = Stream(s, raw, si, bits, seqs[sid])
     return streams
@@ -465,8 +485,9 @@ def _clock_start(header: Header, names: dict[str, float]) -> int | None:
     return None
 
 
-def _si(raw: np.ndarray, unwrapped: np.ndarray | None, f, names: dict[str, float], stream: str,
-        report: ParseReport) -> np.ndarray:
+def _si(
+    raw: np.ndarray, unwrapped: np.ndarray | None, f, names: dict[str, float], stream: str, report: ParseReport
+) -> np.ndarray:
     """SI values of one field: ((raw - off) wrapped mod N) * scale; NaN, with a problem noted, if the header's
     expressions do not evaluate."""
     try:
@@ -578,7 +599,7 @@ def _parse(buf: bytes, progress: Progress | None = None) -> Log:
         if b.crc32_prev != running:
             status = "mismatch"
             break
-        running = zlib.crc32(buf[b.offset:b.end], running)
+        running = zlib.crc32(buf[b.offset : b.end], running)
         report.verified_through_seq = seq
     if status is None:
         status = "ok" if trailer is not None else "no_trailer"

@@ -53,10 +53,24 @@ def golden_script() -> str:
     """A quarter second at 200 Hz with every stream, the clock wrapping past 2^32, edges, an error, a mark,
     a flushed (part-filled) block and five dropped records; values at the ends of their types."""
     t0 = 2**32 - 100_000  # the u32 clock wraps 0.1 s in
-    lines = [GENERATED, "log_id 0x5eed0001", "board mega_logger", "fw 0.1.0", "build golden",
-             "rtc 2026 12 15 13 26 0 1", f"t0_us {t0}", "rate_hz 200", "imu_decimation 2", "cal wheel_fr_sign -1",
-             "cal joint_zero_raw 4000", "meta trial_id=golden-1", "meta amp_deg=25", "meta freq_hz=1.5",
-             "meta phase_rad=0", "meta note=written by tools/logfmt_tool/sample_logs.py golden"]
+    lines = [
+        GENERATED,
+        "log_id 0x5eed0001",
+        "board mega_logger",
+        "fw 0.1.0",
+        "build golden",
+        "rtc 2026 12 15 13 26 0 1",
+        f"t0_us {t0}",
+        "rate_hz 200",
+        "imu_decimation 2",
+        "cal wheel_fr_sign -1",
+        "cal joint_zero_raw 4000",
+        "meta trial_id=golden-1",
+        "meta amp_deg=25",
+        "meta freq_hz=1.5",
+        "meta phase_rad=0",
+        "meta note=written by tools/logfmt_tool/sample_logs.py golden",
+    ]
     for i in range(60):
         t = (t0 + 5000 * i) % 2**32
         if i == 20:
@@ -79,8 +93,10 @@ def golden_script() -> str:
         if i % 2 == 0:
             fresh = 1 | (2 if i % 4 == 0 else 0)
             for name, dt in (("imu_head", 300), ("imu_tail", 900)):
-                lines.append(f"{name} {(t + dt) % 2**32} {-32768 + i} {-i} 8197 {i * 3} {-i * 3} {32767 - i} "
-                             f"{100 + i} {-200} {-32768} {fresh}")
+                lines.append(
+                    f"{name} {(t + dt) % 2**32} {-32768 + i} {-i} 8197 {i * 3} {-i * 3} {32767 - i} "
+                    f"{100 + i} {-200} {-32768} {fresh}"
+                )
     lines.append("close 0")
     return "\n".join(lines) + "\n"
 

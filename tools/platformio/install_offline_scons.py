@@ -12,13 +12,13 @@ from pathlib import Path
 
 from platformio.dependencies import get_core_dependencies
 
-SCONS_PY = '''# Offline stand-in written by tools/platformio/install_offline_scons.py: runs SCons from PyPI.
+SCONS_PY = """# Offline stand-in written by tools/platformio/install_offline_scons.py: runs SCons from PyPI.
 import sys
 
 from SCons.Script import main
 
 sys.exit(main())
-'''
+"""
 
 
 def main() -> int:
@@ -27,8 +27,12 @@ def main() -> int:
     target = core_dir / "packages" / "tool-scons"
     target.mkdir(parents=True, exist_ok=True)
     (target / "package.json").write_text(json.dumps({"name": "tool-scons", "version": version}) + "\n")
-    meta = {"type": "tool", "name": "tool-scons", "version": version,
-            "spec": {"owner": "platformio", "id": None, "name": "tool-scons", "requirements": None, "uri": None}}
+    meta = {
+        "type": "tool",
+        "name": "tool-scons",
+        "version": version,
+        "spec": {"owner": "platformio", "id": None, "name": "tool-scons", "requirements": None, "uri": None},
+    }
     (target / ".piopm").write_text(json.dumps(meta) + "\n")
     (target / "scons.py").write_text(SCONS_PY)
     print(f"tool-scons {version} stand-in in {target}")

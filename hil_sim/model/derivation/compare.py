@@ -60,8 +60,15 @@ def random_points(n_points: int, seed: int) -> list[tuple]:
     points = []
     for _ in range(n_points):
         params = base * np.exp(rng.uniform(-1.0, 1.0, base.size))
-        for name, low, high in (("Cd1", 0.0, 0.05), ("Cd2", 0.0, 0.05), ("mu_k", 0.0, 0.1), ("eps_v", 0.01, 0.5),
-                                ("c1", 0.0, 2.0), ("c2", 0.0, 2.0), ("k1", 0.0, 2.0)):
+        for name, low, high in (
+            ("Cd1", 0.0, 0.05),
+            ("Cd2", 0.0, 0.05),
+            ("mu_k", 0.0, 0.1),
+            ("eps_v", 0.01, 0.5),
+            ("c1", 0.0, 2.0),
+            ("c2", 0.0, 2.0),
+            ("k1", 0.0, 2.0),
+        ):
             params[MODEL_PARAM_ORDER.index(name)] = rng.uniform(low, high)
         state = (rng.uniform(-math.pi, math.pi), rng.uniform(-2.0, 2.0), rng.uniform(-1.3, 1.3), rng.uniform(-10.0, 10.0))
         forcing = rng.uniform(-100.0, 100.0)  # phidd in rad/s^2 for form (a), tau in N m for form (b)

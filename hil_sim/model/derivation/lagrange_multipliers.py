@@ -27,8 +27,7 @@ def derive() -> DerivedSystem:
     # Pfaffian coefficients: constraint_j = sum_k a_jk qdot_k.
     a = [[sp.expand(c).coeff(rate) for rate in rates] for c in system.constraints]
     lambdas = sp.symbols("lambda1 lambda2", real=True)
-    equations = [residual - sum(lam * a[j][k] for j, lam in enumerate(lambdas))
-                 for k, residual in enumerate(system.residuals)]
+    equations = [residual - sum(lam * a[j][k] for j, lam in enumerate(lambdas)) for k, residual in enumerate(system.residuals)]
     equations += [c.diff(t) for c in system.constraints]
 
     xdd, ydd, thdd = sp.symbols("xdd ydd thdd", real=True)

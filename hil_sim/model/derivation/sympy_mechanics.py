@@ -53,8 +53,12 @@ def derive() -> DerivedSystem:
     ]
     no_slip = [head_com.vel(ground).dot(head.y), tail_com.vel(ground).dot(tail.y)]
     kane = me.KanesMethod(
-        ground, q_ind=[x, y, th, ph], u_ind=[u1, u4], kd_eqs=kinematic,
-        u_dependent=[u2, u3], velocity_constraints=no_slip,
+        ground,
+        q_ind=[x, y, th, ph],
+        u_ind=[u1, u4],
+        kd_eqs=kinematic,
+        u_dependent=[u2, u3],
+        velocity_constraints=no_slip,
     )
     bodies = [
         me.RigidBody("head", head_com, head, m1, (me.inertia(head, 0, 0, I1), head_com)),

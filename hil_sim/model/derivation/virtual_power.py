@@ -59,8 +59,7 @@ def derive() -> DerivedSystem:
     equations = []
     for speed in (s, w):
         inertial = (
-            m1 * a1.dot(v1.diff(speed)) + m2 * a2.dot(v2.diff(speed))
-            + I1 * al1 * om1.diff(speed) + I2 * al2 * om2.diff(speed)
+            m1 * a1.dot(v1.diff(speed)) + m2 * a2.dot(v2.diff(speed)) + I1 * al1 * om1.diff(speed) + I2 * al2 * om2.diff(speed)
         )
         active = f1.dot(v1.diff(speed)) + f2.dot(v2.diff(speed)) + m_head * om1.diff(speed) + m_tail * om2.diff(speed)
         equations.append(inertial - active)

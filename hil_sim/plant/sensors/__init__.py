@@ -25,6 +25,20 @@ from hil_sim.plant.sensors.lsm9ds1 import (
 )
 from hil_sim.plant.sensors.pcf8523 import PCF8523_ADDR, Pcf8523
 
-__all__ = ["AG_ADDR_HIGH", "AG_ADDR_LOW", "AS5600_ADDR", "AS5600_COUNTS_PER_REV", "G0_M_S2", "MAG_AXES_FROM_AG",
-           "M_ADDR_HIGH", "M_ADDR_LOW", "PCF8523_ADDR", "As5600", "Lsm9ds1", "Lsm9ds1AccelGyro", "Lsm9ds1Magnetometer",
-           "Pcf8523", "misalignment"]
+__all__ = [
+    "AG_ADDR_HIGH",
+    "AG_ADDR_LOW",
+    "AS5600_ADDR",
+    "AS5600_COUNTS_PER_REV",
+    "G0_M_S2",
+    "MAG_AXES_FROM_AG",
+    "M_ADDR_HIGH",
+    "M_ADDR_LOW",
+    "PCF8523_ADDR",
+    "As5600",
+    "Lsm9ds1",
+    "Lsm9ds1AccelGyro",
+    "Lsm9ds1Magnetometer",
+    "Pcf8523",
+    "misalignment",
+]

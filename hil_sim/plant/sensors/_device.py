@@ -91,7 +91,7 @@ class RegisterDevice:
         data = bytes(data)
         if not (0 <= reg and reg + len(data) <= REGISTER_COUNT):
             raise InputError(f"{len(data)} bytes at register 0x{reg:x} do not fit 256 registers")
-        self.regs[reg:reg + len(data)] = data
+        self.regs[reg : reg + len(data)] = data
         if self.device is not None:
             self.device.write_regs(reg, data)
         for r in range(reg, reg + len(data)):
@@ -121,7 +121,7 @@ class RegisterDevice:
     def _push(self, first: int, last: int) -> None:
         """Give registers first..last (inclusive) to the device."""
         if self.device is not None:
-            self.device.write_regs(first, bytes(self.regs[first:last + 1]))
+            self.device.write_regs(first, bytes(self.regs[first : last + 1]))
 
     def _put(self, first: int, data: bytes) -> None:
         """Store output bytes from register first on, and give them to the device only if they changed."""

@@ -56,9 +56,18 @@ class As5600(RegisterDevice):
         Noise source (seed 0 when None).
     """
 
-    def __init__(self, addr: int = AS5600_ADDR, offset_rad: float = 0.0, direction: int = 1, agc_raw: int = 128,
-                 magnitude_raw: int = 2048, magnet_detected: bool = True, noise_counts: float = 0.0,
-                 agc_max: int = AGC_MAX_5V, rng=None):
+    def __init__(
+        self,
+        addr: int = AS5600_ADDR,
+        offset_rad: float = 0.0,
+        direction: int = 1,
+        agc_raw: int = 128,
+        magnitude_raw: int = 2048,
+        magnet_detected: bool = True,
+        noise_counts: float = 0.0,
+        agc_max: int = AGC_MAX_5V,
+        rng=None,
+    ):
         super().__init__(addr, "always")
         if direction not in (1, -1):
             raise InputError(f"direction is +1 or -1, not {direction!r}")
@@ -103,13 +112,15 @@ class As5600(RegisterDevice):
     def _outputs(self) -> tuple[bytes, bytes]:
         """STATUS, RAW ANGLE and ANGLE (0x0B..0x0F); AGC and MAGNITUDE (0x1A..0x1C)."""
         raw, angle, magnitude = self.raw_angle_counts, self.angle_counts, self.magnitude_raw
-        return (bytes((self.status_raw, raw >> 8 & 0x0F, raw & 0xFF, angle >> 8 & 0x0F, angle & 0xFF)),
-                bytes((self.agc_raw, magnitude >> 8 & 0x0F, magnitude & 0xFF)))
+        return (
+            bytes((self.status_raw, raw >> 8 & 0x0F, raw & 0xFF, angle >> 8 & 0x0F, angle & 0xFF)),
+            bytes((self.agc_raw, magnitude >> 8 & 0x0F, magnitude & 0xFF)),
+        )
 
     def _write_outputs(self) -> None:
         angles, agc = self._outputs()
-        self.regs[REG_STATUS:REG_ANGLE_H + 2] = angles
-        self.regs[REG_AGC:REG_MAGNITUDE_H + 2] = agc
+        self.regs[REG_STATUS : REG_ANGLE_H + 2] = angles
+        self.regs[REG_AGC : REG_MAGNITUDE_H + 2] = agc
 
     def update(self, t_s: float, angle_rad: float) -> int:
         """New output registers for the magnet at angle_rad (the joint angle phi) at emulated time t_s.

@@ -158,8 +158,16 @@ class Lsm9ds1AccelGyro(RegisterDevice):
     rng : numpy Generator, seed or None
     """
 
-    def __init__(self, addr: int = AG_ADDR_HIGH, mounting=None, accel_bias_m_s2=0.0, accel_noise_m_s2=0.0,
-                 gyro_bias_rad_s=0.0, gyro_noise_rad_s=0.0, rng=None):
+    def __init__(
+        self,
+        addr: int = AG_ADDR_HIGH,
+        mounting=None,
+        accel_bias_m_s2=0.0,
+        accel_noise_m_s2=0.0,
+        gyro_bias_rad_s=0.0,
+        gyro_noise_rad_s=0.0,
+        rng=None,
+    ):
         super().__init__(addr, "ctrl_bit", AG_POWER_ON)
         self.mounting = _rotation(mounting)
         self.accel_bias_m_s2 = vector3(accel_bias_m_s2, "accel_bias_m_s2")
@@ -220,8 +228,7 @@ class Lsm9ds1AccelGyro(RegisterDevice):
     # ---- model
     def accel_counts_of(self, specific_force_m_s2) -> tuple[int, int, int]:
         """Counts for a body-frame specific force at the configured range, bias included, no noise."""
-        return self._accel(floats3(specific_force_m_s2, "specific_force_m_s2"), None,
-                           self.accel_mg_per_lsb * 1e-3)
+        return self._accel(floats3(specific_force_m_s2, "specific_force_m_s2"), None, self.accel_mg_per_lsb * 1e-3)
 
     def gyro_counts_of(self, angular_rate_rad_s) -> tuple[int, int, int]:
         """Counts for a body-frame angular rate at the configured range, bias included, no noise."""
@@ -242,8 +249,14 @@ class Lsm9ds1AccelGyro(RegisterDevice):
         r = self.regs
         gyro_code = r[REG_CTRL_REG1_G] >> 3 & 3
         gyro_per_lsb = GYRO_MDPS_PER_LSB[gyro_code] * 1e-3 if gyro_code in GYRO_MDPS_PER_LSB else None
-        self._config = (self.odr_hz, r[REG_CTRL_REG6_XL] >> 5 != 0, r[REG_CTRL_REG1_G] >> 5 != 0,
-                        bool(r[REG_CTRL_REG8] & 0x02), self.accel_mg_per_lsb * 1e-3, gyro_per_lsb)
+        self._config = (
+            self.odr_hz,
+            r[REG_CTRL_REG6_XL] >> 5 != 0,
+            r[REG_CTRL_REG1_G] >> 5 != 0,
+            bool(r[REG_CTRL_REG8] & 0x02),
+            self.accel_mg_per_lsb * 1e-3,
+            gyro_per_lsb,
+        )
         self._decoded = True
 
     def update(self, t_s: float, specific_force_m_s2, angular_rate_rad_s) -> bool:
@@ -268,12 +281,10 @@ class Lsm9ds1AccelGyro(RegisterDevice):
         xyz = _XYZ_FORMATS[big_endian]
         noisy = self._accel_noise is not None
         if accel_on:
-            self.accel_counts = self._accel(f, tuple(self.rng.standard_normal(3).tolist()) if noisy else None,
-                                            accel_per_lsb)
+            self.accel_counts = self._accel(f, tuple(self.rng.standard_normal(3).tolist()) if noisy else None, accel_per_lsb)
             xyz.pack_into(self.regs, REG_OUT_X_L_XL, *self.accel_counts)
         if gyro_on:
-            self.gyro_counts = self._gyro(w, tuple(self.rng.standard_normal(3).tolist()) if noisy else None,
-                                          gyro_per_lsb)
+            self.gyro_counts = self._gyro(w, tuple(self.rng.standard_normal(3).tolist()) if noisy else None, gyro_per_lsb)
             xyz.pack_into(self.regs, REG_OUT_X_L_G, *self.gyro_counts)
         status = (0x01 if accel_on else 0) | (0x02 if gyro_on else 0)
         self.regs[REG_STATUS_REG_G] = self.regs[REG_STATUS_REG] = status
@@ -329,7 +340,7 @@ class Lsm9ds1Magnetometer(RegisterDevice):
 
     @property
     def mode(self) -> str:
-        """"continuous", "single" or "power-down", from CTRL_REG3_M MD."""
+        """ "continuous", "single" or "power-down", from CTRL_REG3_M MD."""
         md = self.regs[REG_CTRL_REG3_M] & 3
         return ("continuous", "single", "power-down", "power-down")[md]
 
@@ -351,8 +362,7 @@ class Lsm9ds1Magnetometer(RegisterDevice):
     def _decode(self) -> None:
         """What the update needs of the configuration registers: (MD bits, rate Hz, big endian, scale)."""
         md = self.regs[REG_CTRL_REG3_M] & 3
-        self._config = (md, self.odr_hz if md == 0 else 0.0, bool(self.regs[REG_CTRL_REG4_M] & 0x02),
-                        self.mgauss_per_lsb * 1e-3)
+        self._config = (md, self.odr_hz if md == 0 else 0.0, bool(self.regs[REG_CTRL_REG4_M] & 0x02), self.mgauss_per_lsb * 1e-3)
         self._decoded = True
 
     def update(self, t_s: float, field_gauss) -> bool:
@@ -371,8 +381,7 @@ class Lsm9ds1Magnetometer(RegisterDevice):
             if tick == self._tick:
                 return False
             self._tick = tick
-        self.mag_counts = self._mag(field, tuple(self.rng.standard_normal(3).tolist()) if self._noise else None,
-                                    per_lsb)
+        self.mag_counts = self._mag(field, tuple(self.rng.standard_normal(3).tolist()) if self._noise else None, per_lsb)
         _XYZ_FORMATS[big_endian].pack_into(self.regs, REG_OUT_X_L_M, *self.mag_counts)
         self.regs[REG_STATUS_REG_M] = 0x0F  # ZYXDA, ZDA, YDA, XDA
         self.samples += 1
@@ -399,14 +408,30 @@ class Lsm9ds1:
         See Lsm9ds1AccelGyro and Lsm9ds1Magnetometer.
     """
 
-    def __init__(self, ag_addr: int = AG_ADDR_HIGH, m_addr: int = M_ADDR_HIGH, mounting=None, seed=None,
-                 accel_bias_m_s2=0.0, accel_noise_m_s2=0.0, gyro_bias_rad_s=0.0, gyro_noise_rad_s=0.0,
-                 mag_bias_gauss=0.0, mag_noise_gauss=0.0):
+    def __init__(
+        self,
+        ag_addr: int = AG_ADDR_HIGH,
+        m_addr: int = M_ADDR_HIGH,
+        mounting=None,
+        seed=None,
+        accel_bias_m_s2=0.0,
+        accel_noise_m_s2=0.0,
+        gyro_bias_rad_s=0.0,
+        gyro_noise_rad_s=0.0,
+        mag_bias_gauss=0.0,
+        mag_noise_gauss=0.0,
+    ):
         ag_seq, m_seq = np.random.SeedSequence(0 if seed is None else seed).spawn(2)
-        self.ag = Lsm9ds1AccelGyro(ag_addr, mounting, accel_bias_m_s2, accel_noise_m_s2, gyro_bias_rad_s,
-                                   gyro_noise_rad_s, rng=np.random.default_rng(ag_seq))
-        self.mag = Lsm9ds1Magnetometer(m_addr, mounting, mag_bias_gauss, mag_noise_gauss,
-                                       rng=np.random.default_rng(m_seq))
+        self.ag = Lsm9ds1AccelGyro(
+            ag_addr,
+            mounting,
+            accel_bias_m_s2,
+            accel_noise_m_s2,
+            gyro_bias_rad_s,
+            gyro_noise_rad_s,
+            rng=np.random.default_rng(ag_seq),
+        )
+        self.mag = Lsm9ds1Magnetometer(m_addr, mounting, mag_bias_gauss, mag_noise_gauss, rng=np.random.default_rng(m_seq))
 
     def attach(self, chip):
         """Both dies on the chip's TWI bus; returns their I2cDevices (AG, M)."""

@@ -38,7 +38,7 @@ CONTROL_1_12_24 = 0x08
 CONTROL_3_BLF = 0x04
 SECONDS_OS = 0x80
 STOP_RELEASE_FIRST_TICK_S = 0.5
-UNIX_MIN_S = 946684800   # 2000-01-01 00:00:00
+UNIX_MIN_S = 946684800  # 2000-01-01 00:00:00
 UNIX_MAX_S = 4102444799  # 2099-12-31 23:59:59
 POWER_ON = {REG_CONTROL_3: 0xE0, REG_SECONDS: SECONDS_OS, 0x06: 0x01, REG_WEEKDAYS: 0x06, 0x08: 0x01}
 _EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
@@ -90,8 +90,15 @@ class Pcf8523(RegisterDevice):
         Emulated time of start.
     """
 
-    def __init__(self, addr: int = PCF8523_ADDR, start: dt.datetime | None = None, oscillator_stopped: bool = True,
-                 battery_low: bool = False, drift_ppm: float = 0.0, t0_s: float = 0.0):
+    def __init__(
+        self,
+        addr: int = PCF8523_ADDR,
+        start: dt.datetime | None = None,
+        oscillator_stopped: bool = True,
+        battery_low: bool = False,
+        drift_ppm: float = 0.0,
+        t0_s: float = 0.0,
+    ):
         super().__init__(addr, "always", POWER_ON)
         count = UNIX_MIN_S if start is None else unix_s_of(start)
         if not UNIX_MIN_S <= count <= UNIX_MAX_S:
@@ -101,7 +108,7 @@ class Pcf8523(RegisterDevice):
         self.os_flag = bool(oscillator_stopped)
         self.battery_low = bool(battery_low)
         self.rate = 1.0 + drift_ppm * 1e-6
-        self._count_s = count    # the time shown from the tick at _tick_t_s on
+        self._count_s = count  # the time shown from the tick at _tick_t_s on
         self._tick_t_s = float(t0_s)
         self._stopped = False
         self._weekday_offset = 0  # the Weekdays register less the true weekday (the firmware may number them)
@@ -161,8 +168,14 @@ class Pcf8523(RegisterDevice):
         """(Unix seconds, weekday register) of the time registers as the firmware wrote them."""
         r = self.regs
         try:
-            t = dt.datetime(2000 + from_bcd(r[REG_YEARS]), from_bcd(r[0x08] & 0x1F), from_bcd(r[0x06] & 0x3F),
-                            self._hour_of(r[REG_HOURS]), from_bcd(r[0x04] & 0x7F), from_bcd(r[REG_SECONDS] & 0x7F))
+            t = dt.datetime(
+                2000 + from_bcd(r[REG_YEARS]),
+                from_bcd(r[0x08] & 0x1F),
+                from_bcd(r[0x06] & 0x3F),
+                self._hour_of(r[REG_HOURS]),
+                from_bcd(r[0x04] & 0x7F),
+                from_bcd(r[REG_SECONDS] & 0x7F),
+            )
         except (InputError, ValueError) as e:
             raise InputError(f"the firmware wrote an invalid time {bytes(r[3:10]).hex()}: {e}") from e
         return unix_s_of(t), r[REG_WEEKDAYS] & 0x07

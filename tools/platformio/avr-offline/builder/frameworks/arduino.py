@@ -24,6 +24,8 @@ env.Append(
     LIBSOURCE_DIRS=[join(CORE_ROOT, "libraries")],
 )
 
-libs = [env.BuildLibrary(join("$BUILD_DIR", "FrameworkArduinoVariant"), variant_dir),
-        env.BuildLibrary(join("$BUILD_DIR", "FrameworkArduino"), core_dir)]
+libs = [
+    env.BuildLibrary(join("$BUILD_DIR", "FrameworkArduinoVariant"), variant_dir),
+    env.BuildLibrary(join("$BUILD_DIR", "FrameworkArduino"), core_dir),
+]
 env.Prepend(LIBS=libs)
