@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_run import HANG_GUARD_S, landfish, one_line_error
 
 from hil_sim.emu.chip import NO_EMULATOR_ENV
 from hil_sim.params import load_params
@@ -60,23 +61,15 @@ def firmware_variant(tmp_path_factory):
 
 
 class Cli:
-    """The landfish command line in a fresh interpreter, and the check every user mistake must pass."""
+    """The landfish command line in a fresh process, and the check every user mistake must pass (tests/cli_run.py)."""
 
-    root = Path(__file__).resolve().parents[1]
+    def run(self, *args, timeout: float = HANG_GUARD_S) -> subprocess.CompletedProcess:
+        return landfish(*args, timeout=timeout)
 
-    def run(self, *args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-        return subprocess.run(
-            [sys.executable, "-m", "host.cli", *map(str, args)], cwd=self.root, capture_output=True, text=True, timeout=timeout
-        )
-
-    def refused(self, *args: str, needle: str, code: int | None = None) -> str:
+    def refused(self, *args, needle: str, code: int | None = None) -> str:
         """Run a command that must be refused: a non-zero exit (code, when given), one line on stderr holding
         needle, no traceback. Returns the line."""
-        result = self.run(*args)
-        lines = result.stderr.strip().splitlines()
-        assert result.returncode != 0 and (code is None or result.returncode == code), result
-        assert "Traceback" not in result.stderr and len(lines) == 1 and needle in lines[0], result.stderr
-        return lines[0]
+        return one_line_error(self.run(*args), needle, code)
 
 
 @pytest.fixture(scope="session")

@@ -4,30 +4,16 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import threading
 import tty
-from pathlib import Path
 
 import pytest
+from cli_run import LANDFISH, landfish, one_line_error
 
 from host.drive_client import DriveClient
 from host.logger_client import LoggerClient
 from host.protocol import LOGGER_SPEC, SPEC, crc16
 from host.transport import SerialLine, TransportError
-
-LANDFISH = str(Path(sys.executable).with_name("landfish"))
-
-
-def landfish(*args, timeout=120):
-    return subprocess.run([LANDFISH, *args], capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
-
-
-def one_line_error(result, needle):
-    assert result.returncode != 0
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], result.stderr
 
 
 class FakeDrive:

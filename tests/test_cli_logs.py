@@ -2,26 +2,13 @@
 
 import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from cli_run import landfish, one_line_error
 
 ROOT = Path(__file__).resolve().parents[1]
 GOLDEN = ROOT / "tests" / "data" / "log_small.bin"
-LANDFISH = str(Path(sys.executable).with_name("landfish"))
-
-
-def landfish(*args):
-    return subprocess.run([LANDFISH, *map(str, args)], capture_output=True, text=True, timeout=120)
-
-
-def one_line_error(result, needle):
-    assert result.returncode != 0
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], result.stderr
 
 
 def test_info_prints_the_header_and_the_checks():

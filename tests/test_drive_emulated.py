@@ -1,12 +1,9 @@
 """The real RedBoard ELF in the emulator, closed loop with the gearmotor and tail plant, driven through the host client."""
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from cli_run import landfish
 
 from hil_sim.rig.drive_rig import DriveRig
 from host.board_session import open_drive
@@ -15,12 +12,6 @@ from host.protocol import parse_line
 from host.transport import RigLine
 
 pytestmark = pytest.mark.emu
-
-LANDFISH = str(Path(sys.executable).with_name("landfish"))
-
-
-def landfish(*args):
-    return subprocess.run([LANDFISH, *args], capture_output=True, text=True, timeout=600, env=dict(os.environ))
 
 
 def test_calibration_with_asymmetric_stops_finds_their_centre():

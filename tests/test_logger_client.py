@@ -6,7 +6,6 @@ from __future__ import annotations
 import binascii
 import json
 import os
-import subprocess
 import sys
 import threading
 import tty
@@ -15,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_run import landfish, one_line_error
 
 from host import protocol
 from host.logger_client import (
@@ -31,21 +31,10 @@ from host.transport import SerialLine, TransportError
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
 from tools.logfmt_tool import sample_logs  # noqa: E402
 
-LANDFISH = str(Path(sys.executable).with_name("landfish"))
 CODEC = protocol.LOGGER
-
-
-def landfish(*args, timeout=120):
-    return subprocess.run([LANDFISH, *args], capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
-
-
-def one_line_error(result, needle):
-    assert result.returncode != 0
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], result.stderr
 
 
 # ---- logs to serve
