@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include <algorithm>
+#include <string>
 
 #include "drive_fakes.h"
 #include "proto_cmd.h"
@@ -75,7 +76,7 @@ TEST_CASE("drive_app: boot message, the defaults warning of a blank EEPROM, IDLE
     check_frames(lines);
     REQUIRE(lines.size() == 2);
     CHECK(lines[0].seq == PROTO_SEQ_ASYNC);
-    CHECK(lines[0].text == "boot redboard_drive 0.1.0 3");
+    CHECK(lines[0].text == "boot redboard_drive 0.1.0 " + std::to_string(PROTO_VERSION));
     CHECK(lines[1].text == "warn defaults blank");
     h.run_ms(100);
     CHECK(h.out.duty_q14 == 0);
@@ -111,7 +112,7 @@ TEST_CASE("drive_app: help lists the commands, id names the drive and its rig, a
     h.lines();
     CHECK(h.request("help").text == "ok help help id status get set save calibrate run stop telemetry");
     CHECK(h.request("id").text
-          == "ok id board=redboard_drive fw=0.1.0 proto=3 build=test motor_counts_per_rev=3200 gear_motor_teeth=35 "
+          == "ok id board=redboard_drive fw=0.1.0 proto=" + std::to_string(PROTO_VERSION) + " build=test motor_counts_per_rev=3200 gear_motor_teeth=35 "
              "gear_tail_teeth=95");
     h.type_raw("status\r\n");  // a person at a serial monitor: a plain line gets a plain reply
     std::vector<FakeLine> plain = h.lines();
@@ -206,7 +207,7 @@ TEST_CASE("drive_app: save writes the parameter image; the drive boots from it w
     DriveHarness h(image);
     std::vector<FakeLine> lines = h.lines();
     REQUIRE(lines.size() == 1);  // the boot message, no warning
-    CHECK(lines[0].text == "boot redboard_drive 0.1.0 3");
+    CHECK(lines[0].text == "boot redboard_drive 0.1.0 " + std::to_string(PROTO_VERSION));
     CHECK(h.request("get amp_deg").text == "ok get amp_deg=30");
     CHECK(h.request("get track_err_time_ms").text == "ok get track_err_time_ms=450");
     // The saved seek duty drives the calibration.
