@@ -175,9 +175,16 @@ class RigClock:
         return self.rig.time_s
 
     def attach(self, line: RigLine) -> None:
-        """A line joins the clock; what its chip sent before is its first input."""
+        """A line joins the clock, in place of an earlier line on the same chip's UART (a reconnection); what its
+        chip sent before is its first input."""
+        self.lines = [old for old in self.lines if old.chip is not line.chip or old.uart != line.uart]
         self.lines.append(line)
         self._take(line)
+
+    def detach(self, line: RigLine) -> None:
+        """A closed line takes no more bytes."""
+        if line in self.lines:
+            self.lines.remove(line)
 
     def _take(self, line: RigLine) -> None:
         data = line.chip.uart_read(line.uart)
@@ -231,7 +238,8 @@ class RigLine:
         self.close()
 
     def close(self) -> None:
-        """Nothing to release: the rig's owner closes the rig."""
+        """Leave the rig's clock (the rig's owner closes the rig itself)."""
+        self.clock.detach(self)
 
     def now(self) -> float:
         """The rig's emulated time, in seconds."""

@@ -280,3 +280,15 @@ def test_a_wait_loop_on_the_virtual_clock_always_moves_on():
         line.read_line(max(0.0, end - line.now()))
         polls += 1
     assert rig.ms == 2 and line.read_line(0.0) is None and rig.ms == 2  # a zero timeout never steps
+
+
+def test_a_new_line_on_the_same_chip_takes_the_place_of_the_old_one():
+    rig = FakeRig({2: b"first\n", 5: b"second\n"})
+    old = RigLine(rig, rig, "virtual test")
+    assert old.read_line(0.01) == b"first"
+    new = RigLine(rig, rig, "virtual test")  # a reconnection: the old line no longer takes the chip's bytes
+    assert new.read_line(0.01) == b"second" and old.read_line(0.0) is None
+    new.close()
+    rig.script[8] = b"third\n"
+    line = RigLine(rig, rig, "virtual test")
+    assert line.read_line(0.01) == b"third"
