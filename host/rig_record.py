@@ -57,8 +57,8 @@ def _sha256_file(path: Path) -> str:
 def _elf_paths(board: str, drive_elf: Path | None, logger_elf: Path | None) -> dict[str, Path]:
     boards = ("drive", "logger") if board == "landfish" else (board,)
     paths = {
-        "drive": drive_elf or find_drive_firmware() if "drive" in boards else None,
-        "logger": logger_elf or find_logger_firmware() if "logger" in boards else None,
+        "drive": (drive_elf or find_drive_firmware()) if "drive" in boards else None,
+        "logger": (logger_elf or find_logger_firmware()) if "logger" in boards else None,
     }
     return {name: Path(path) for name, path in paths.items() if path is not None}
 
@@ -314,8 +314,9 @@ def replay(
     logger_elf: Path | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> ReplayResult:
-    """Run the boards' ELFs (default: this checkout's builds) against a recording's host bytes at their recorded
-    cycles, comparing every byte the boards send with the recording; stops at the first divergence."""
+    """Run the boards' ELFs (default: this checkout's builds) against a recording's host bytes, each written after
+    the slice it was recorded after, comparing every byte the boards send with the recording (value and slice);
+    stops at the first divergence."""
     rec = read_recording(path)
     board = rec.board
     settings = dict(rec.header.get("settings") or {})
